@@ -1,0 +1,24 @@
+# Parameters of the simulated cell (PyBullet stand-in for the UR5 + RG2 + RealSense).
+# The "/**" section is the one cell geometry shared by every node and by the pure libraries
+# (vpg_perception.cell_config.load_cell_config reads it); node sections follow.
+/**:
+  ros__parameters:
+    use_sim_time: true
+    # Workspace in base_link, metres: x_min x_max y_min y_max z_min z_max (the original VPG
+    # simulation workspace; the upstream test cases are written in this frame; table top z = 0).
+    workspace: [-0.724, -0.276, -0.224, 0.224, -0.0001, 0.4]
+    # Heightmap cell size, metres (0.448 m / 0.002 m = 224 x 224).
+    heightmap_resolution: 0.002
+    # Camera pose in base_link from calibration: x y z qx qy qz qw (optical frame, z forward).
+    # Default: 0.7 m straight above the workspace centre, image x along base +x.
+    camera_pose: [-0.5, 0.0, 0.7, 1.0, 0.0, 0.0, 0.0]
+    # RealSense colour intrinsics of the original VPG simulation: fx fy cx cy, 640 x 480.
+    camera_intrinsics: [618.62, 618.62, 320.0, 240.0]
+    camera_width: 640
+    camera_height: 480
+    # Table top height in base_link, metres.
+    table_height: 0.0
+    # Where grasped objects are released, outside the workspace (base_link, metres).
+    drop_position: [-0.5, -0.45, 0.25]
+    # Distance from tool0 along its z axis to the fingertip centre (RG2 tool centre point), metres.
+    tool_length: 0.215

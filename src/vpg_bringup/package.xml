@@ -1,0 +1,20 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>vpg_bringup</name>
+  <version>0.1.0</version>
+  <description>The vpg command: launcher of the node graph, training, evaluation, benchmarks and bag tools.</description>
+  <maintainer email="vpg-ros@example.com">VPG-ROS maintainers</maintainer>
+  <license>BSD-2-Clause</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>vpg_interfaces</exec_depend>
+  <exec_depend>vpg_perception</exec_depend>
+  <exec_depend>vpg_policy</exec_depend>
+  <exec_depend>vpg_executor</exec_depend>
+  <exec_depend>vpg_sim_bridge</exec_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

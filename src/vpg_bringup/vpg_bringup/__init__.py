@@ -1,0 +1,1 @@
+"""The vpg command: launcher of the node graph, training, evaluation, benchmarks and bag tools."""

@@ -1,0 +1,20 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>vpg_executor</name>
+  <version>0.1.0</version>
+  <description>UR5 kinematics, ruckig trajectories, push/grasp primitives, rewards and MCAP recording for VPG.</description>
+  <maintainer email="vpg-ros@example.com">VPG-ROS maintainers</maintainer>
+  <license>BSD-2-Clause</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>vpg_interfaces</exec_depend>
+  <exec_depend>vpg_perception</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

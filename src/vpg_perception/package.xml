@@ -1,0 +1,18 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>vpg_perception</name>
+  <version>0.1.0</version>
+  <description>RGB-D to heightmap perception for VPG (pure library + heightmap_node).</description>
+  <maintainer email="vpg-ros@example.com">VPG-ROS maintainers</maintainer>
+  <license>BSD-2-Clause</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>vpg_interfaces</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,1 @@
+"""RGB-D to heightmap perception for VPG (pure library + heightmap_node)."""

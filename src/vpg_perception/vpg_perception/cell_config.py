@@ -1,0 +1,184 @@
+"""The one cell geometry (workspace, heightmap grid, camera) shared by every package.
+
+It is read from the ``/**: ros__parameters`` section of a ROS parameter file under ``config/``
+(``sim_cell.yaml`` or ``real_cell.yaml``), so nodes and pure libraries see the same numbers.
+All positions are metres in ``base_link``; angles are radians.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+import pathlib
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import yaml
+
+SHARED_SECTION = "/**"
+
+
+@dataclasses.dataclass(frozen=True)
+class Workspace:
+    """Axis-aligned workspace box in base_link, metres; ``z_min`` is the heightmap floor."""
+
+    x_min: float
+    x_max: float
+    y_min: float
+    y_max: float
+    z_min: float
+    z_max: float
+
+    @classmethod
+    def from_flat(cls, values: Sequence[float]) -> "Workspace":
+        """From ``[x_min, x_max, y_min, y_max, z_min, z_max]`` (the Heightmap.msg layout)."""
+        if len(values) != 6:
+            raise ValueError(f"workspace needs 6 numbers (x_min x_max y_min y_max z_min z_max), got {len(values)}")
+        ws = cls(*(float(v) for v in values))
+        if not (ws.x_min < ws.x_max and ws.y_min < ws.y_max and ws.z_min < ws.z_max):
+            raise ValueError(f"workspace bounds must be increasing (min < max) on every axis: {ws}")
+        return ws
+
+    def as_flat(self) -> list[float]:
+        return [self.x_min, self.x_max, self.y_min, self.y_max, self.z_min, self.z_max]
+
+    def as_limits(self) -> np.ndarray:
+        """3x2 ``[[x_min, x_max], [y_min, y_max], [z_min, z_max]]`` (the original code's layout)."""
+        return np.array(self.as_flat(), dtype=np.float64).reshape(3, 2)
+
+    def grid_shape(self, resolution_m: float) -> tuple[int, int]:
+        """(rows, cols) of the heightmap: rows index y, columns index x."""
+        rows = int(round((self.y_max - self.y_min) / resolution_m))
+        cols = int(round((self.x_max - self.x_min) / resolution_m))
+        return rows, cols
+
+    def pixel_to_xy(self, row: float, col: float, resolution_m: float) -> tuple[float, float]:
+        """Centre of heightmap cell (row, col) in base_link metres."""
+        return (self.x_min + (col + 0.5) * resolution_m, self.y_min + (row + 0.5) * resolution_m)
+
+    def xy_to_pixel(self, x: float, y: float, resolution_m: float) -> tuple[int, int]:
+        """Heightmap cell (row, col) holding base_link point (x, y); may lie outside the grid."""
+        return (int(np.floor((y - self.y_min) / resolution_m)), int(np.floor((x - self.x_min) / resolution_m)))
+
+    def contains_xy(self, x: float, y: float, margin_m: float = 0.0) -> bool:
+        return (self.x_min - margin_m <= x <= self.x_max + margin_m
+                and self.y_min - margin_m <= y <= self.y_max + margin_m)
+
+
+@dataclasses.dataclass(frozen=True)
+class CameraModel:
+    """Pinhole camera: intrinsics in pixels, pose of the optical frame in base_link."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+    pose_xyz_quat: tuple[float, ...]
+
+    @property
+    def intrinsics(self) -> np.ndarray:
+        """3x3 K matrix."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def pose_matrix(self) -> np.ndarray:
+        """4x4 camera-optical-frame-to-base_link transform."""
+        return pose_to_matrix(self.pose_xyz_quat)
+
+
+@dataclasses.dataclass(frozen=True)
+class CellConfig:
+    """Geometry of one cell (simulated or real), shared by perception, policy, executor, sim."""
+
+    workspace: Workspace
+    heightmap_resolution: float
+    camera: CameraModel
+    table_height: float
+    drop_position: tuple[float, float, float]
+    tool_length: float
+    source: str = ""
+
+    @property
+    def grid_shape(self) -> tuple[int, int]:
+        return self.workspace.grid_shape(self.heightmap_resolution)
+
+    @classmethod
+    def from_parameters(cls, params: Mapping[str, Any], source: str = "") -> "CellConfig":
+        """From a flat mapping of the shared parameters (as in the YAML or a node's parameters)."""
+        missing = [k for k in REQUIRED_KEYS if k not in params]
+        if missing:
+            raise KeyError(f"cell config {source or '(parameters)'} lacks {', '.join(missing)}")
+        fx, fy, cx, cy = (float(v) for v in params["camera_intrinsics"])
+        pose = tuple(float(v) for v in params["camera_pose"])
+        if len(pose) != 7:
+            raise ValueError(f"camera_pose needs 7 numbers (x y z qx qy qz qw), got {len(pose)}")
+        resolution = float(params["heightmap_resolution"])
+        if resolution <= 0:
+            raise ValueError(f"heightmap_resolution must be positive, got {resolution}")
+        return cls(
+            workspace=Workspace.from_flat(params["workspace"]),
+            heightmap_resolution=resolution,
+            camera=CameraModel(fx, fy, cx, cy, int(params["camera_width"]), int(params["camera_height"]), pose),
+            table_height=float(params["table_height"]),
+            drop_position=tuple(float(v) for v in params["drop_position"]),
+            tool_length=float(params["tool_length"]),
+            source=source,
+        )
+
+
+REQUIRED_KEYS = ("workspace", "heightmap_resolution", "camera_pose", "camera_intrinsics", "camera_width",
+                 "camera_height", "table_height", "drop_position", "tool_length")
+
+
+def pose_to_matrix(xyz_quat: Sequence[float]) -> np.ndarray:
+    """4x4 homogeneous transform from ``[x, y, z, qx, qy, qz, qw]`` (quaternion normalised here)."""
+    x, y, z, qx, qy, qz, qw = (float(v) for v in xyz_quat)
+    norm = np.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    if norm < 1e-9:
+        raise ValueError("pose quaternion has zero length")
+    qx, qy, qz, qw = qx / norm, qy / norm, qz / norm, qw / norm
+    matrix = np.eye(4)
+    matrix[:3, :3] = [
+        [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)],
+        [2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)],
+        [2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)],
+    ]
+    matrix[:3, 3] = [x, y, z]
+    return matrix
+
+
+def find_config_dir() -> pathlib.Path:
+    """The repository's ``config/`` folder: ``$VPG_CONFIG_DIR``, else the first ``config/`` with a
+    ``sim_cell.yaml`` above the working directory or above this source file."""
+    env = os.environ.get("VPG_CONFIG_DIR")
+    if env:
+        path = pathlib.Path(env)
+        if not (path / "sim_cell.yaml").is_file():
+            raise FileNotFoundError(f"VPG_CONFIG_DIR={env} holds no sim_cell.yaml")
+        return path
+    for start in (pathlib.Path.cwd(), pathlib.Path(__file__).resolve()):
+        for folder in (start, *start.parents):
+            if (folder / "config" / "sim_cell.yaml").is_file():
+                return folder / "config"
+    raise FileNotFoundError("no config/sim_cell.yaml found above the working directory; "
+                            "run from the repository or set VPG_CONFIG_DIR")
+
+
+def read_node_parameters(path: str | os.PathLike, node_name: str | None = None) -> dict[str, Any]:
+    """The shared ``/**`` parameters of a ROS parameter file, overlaid with ``node_name``'s own."""
+    path = pathlib.Path(path)
+    try:
+        document = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as error:
+        raise ValueError(f"{path} is not valid YAML: {error}") from error
+    params: dict[str, Any] = dict(document.get(SHARED_SECTION, {}).get("ros__parameters", {}))
+    if node_name is not None:
+        params.update(document.get(node_name, {}).get("ros__parameters", {}))
+    return params
+
+
+def load_cell_config(path: str | os.PathLike | None = None) -> CellConfig:
+    """Cell geometry from a parameter file (default: ``config/sim_cell.yaml``)."""
+    path = pathlib.Path(path) if path is not None else find_config_dir() / "sim_cell.yaml"
+    return CellConfig.from_parameters(read_node_parameters(path), source=str(path))
