@@ -14,3 +14,7 @@
     table_height: -0.255
     drop_position: [0.524, -0.45, 0.0]
     tool_length: 0.215
+    joint_names: [shoulder_pan_joint, shoulder_lift_joint, elbow_joint, wrist_1_joint, wrist_2_joint, wrist_3_joint]
+    joint_position_limits: [6.283185, 6.283185, 3.141593, 6.283185, 6.283185, 6.283185]
+    joint_velocity_limit: 3.141593
+    home_joint_positions: [1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]

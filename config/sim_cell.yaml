@@ -22,3 +22,10 @@
     drop_position: [-0.5, -0.45, 0.25]
     # Distance from tool0 along its z axis to the fingertip centre (RG2 tool centre point), metres.
     tool_length: 0.215
+    # UR5 joint order of /joint_states and trajectories.
+    joint_names: [shoulder_pan_joint, shoulder_lift_joint, elbow_joint, wrist_1_joint, wrist_2_joint, wrist_3_joint]
+    # Position limits, +- rad per joint (UR5: +-2 pi; the elbow +-pi), and the speed limit, rad/s.
+    joint_position_limits: [6.283185, 6.283185, 3.141593, 6.283185, 6.283185, 6.283185]
+    joint_velocity_limit: 3.141593
+    # Joint positions where the arm waits out of the camera's view, rad.
+    home_joint_positions: [1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]

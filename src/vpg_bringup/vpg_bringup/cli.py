@@ -1,0 +1,58 @@
+"""The ``vpg`` command: one entry point for the jobs a user runs.
+
+Each sub-command lives in the package that owns it and is imported only when called, so
+``vpg --help`` is instant and a broken optional part never takes the others down.
+Every handler is ``main(argv: list[str]) -> int`` with its own argparse ``--help``.
+"""
+from __future__ import annotations
+
+import importlib
+import sys
+
+# command words -> (module, summary)
+COMMANDS: dict[tuple[str, ...], tuple[str, str]] = {
+    ("launch",): ("vpg_bringup.launcher", "start the node graph (sim or real), each node its own process"),
+    ("demo",): ("vpg_bringup.demo", "the README demo: graph + shipped policy on test cases and a random scene"),
+    ("train",): ("vpg_bringup.train_cli", "train a policy in the simulated cell or offline from bags"),
+    ("evaluate",): ("vpg_bringup.evaluate_cli", "test runs with the paper's metrics, JSON + Markdown + plot"),
+    ("bench", "perception"): ("vpg_perception.bench", "heightmap speed against a straight port of the original"),
+    ("bench", "policy"): ("vpg_policy.bench", "select_action latency and training step time"),
+    ("bag", "info"): ("vpg_executor.bag_cli", "topics, message counts and duration of a recorded bag"),
+}
+
+
+def usage() -> str:
+    lines = ["usage: vpg <command> [options]   (vpg <command> --help for its options)", "", "commands:"]
+    for words, (_, summary) in COMMANDS.items():
+        lines.append(f"  {' '.join(words):<18} {summary}")
+    return "\n".join(lines)
+
+
+def resolve(argv: list[str]) -> tuple[str, list[str]] | None:
+    for length in (2, 1):
+        key = tuple(argv[:length])
+        if key in COMMANDS:
+            return COMMANDS[key][0], argv[length:]
+    return None
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help", "help"):
+        print(usage())
+        return 0
+    found = resolve(argv)
+    if found is None:
+        print(f"vpg: unknown command {' '.join(argv[:2])!r}\n\n{usage()}", file=sys.stderr)
+        return 2
+    module_name, rest = found
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as error:
+        print(f"vpg: {' '.join(argv[:2])} is not available in this install ({error})", file=sys.stderr)
+        return 2
+    return int(module.main(rest) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

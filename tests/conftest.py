@@ -1,0 +1,109 @@
+"""Shared test fixtures: an isolated ROS domain per test session, node processes that are always
+reaped, and an in-process rclpy context. Graph tests wait on discovery, never on fixed sleeps."""
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+CONFIG = REPO / "config"
+SHARED = REPO.parent / "shared"
+VPG_OBJECTS = SHARED / "vpg_objects"
+VENV_BIN = pathlib.Path(sys.executable).parent
+
+# One domain per pytest process, so parallel runs on one machine never hear each other.
+ROS_DOMAIN_ID = str(100 + os.getpid() % 100)
+os.environ["ROS_DOMAIN_ID"] = ROS_DOMAIN_ID
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(CONFIG / "fastdds_shm.xml")
+os.environ.setdefault("VPG_CONFIG_DIR", str(CONFIG))
+
+
+def node_env(**extra):
+    """Environment for a child process on this session's ROS domain."""
+    env = dict(os.environ)
+    env.update({k: str(v) for k, v in extra.items()})
+    return env
+
+
+class NodeProcesses:
+    """Starts node processes in their own process groups and kills every one at teardown."""
+
+    def __init__(self):
+        self.procs = []
+
+    def start(self, *argv, env=None, **popen):
+        proc = subprocess.Popen(
+            [str(a) for a in argv], env=env or node_env(), start_new_session=True,
+            stdout=popen.pop("stdout", subprocess.PIPE), stderr=popen.pop("stderr", subprocess.STDOUT),
+            text=True, **popen)
+        self.procs.append(proc)
+        return proc
+
+    def executable(self, name):
+        path = VENV_BIN / name
+        if not path.exists():
+            raise FileNotFoundError(f"{path} missing: run `make setup`")
+        return path
+
+    def stop_all(self, grace_s=5.0):
+        for proc in self.procs:
+            if proc.poll() is None:
+                try:
+                    os.killpg(proc.pid, signal.SIGINT)
+                except ProcessLookupError:
+                    pass
+        deadline = time.monotonic() + grace_s
+        for proc in self.procs:
+            try:
+                proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                try:
+                    os.killpg(proc.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                proc.wait()
+
+
+@pytest.fixture
+def node_processes():
+    procs = NodeProcesses()
+    yield procs
+    procs.stop_all()
+
+
+@pytest.fixture
+def rclpy_node(request):
+    """An rclpy node in the test process (own context), spun by the test with spin_until."""
+    rclpy = pytest.importorskip("rclpy")
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node(f"test_{request.node.name[:40].replace('[', '_').replace(']', '_').replace('-', '_')}",
+                             context=context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    node.test_executor = executor
+    yield node
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.try_shutdown(context=context)
+
+
+def spin_until(node, predicate, timeout_s=20.0, step_s=0.05):
+    """Spin ``node``'s executor until ``predicate()`` is true; False on time-out."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        node.test_executor.spin_once(timeout_sec=step_s)
+    return predicate()
+
+
+def wait_for_future(node, future, timeout_s=20.0):
+    if not spin_until(node, future.done, timeout_s):
+        raise TimeoutError(f"no answer within {timeout_s} s")
+    return future.result()
