@@ -1,0 +1,55 @@
+"""Start the node graph as a child ``vpg launch`` for the duration of a job (evaluate, train, demo)."""
+from __future__ import annotations
+
+import contextlib
+import os
+import random
+import signal
+import subprocess
+import sys
+import threading
+from typing import Iterator, TextIO
+
+
+@contextlib.contextmanager
+def launched_graph(graph: str = "sim", params: list[str] | None = None, record: str | None = None,
+                   log_stream: TextIO | None = None, domain_id: int | None = None) -> Iterator[subprocess.Popen]:
+    """Runs ``vpg launch GRAPH`` on a private ROS domain (also set for this process) until the block ends.
+
+    Node output goes to ``log_stream`` (default: discarded) so progress lines stay readable.
+    """
+    domain = domain_id if domain_id is not None else random.randint(120, 219)
+    os.environ["ROS_DOMAIN_ID"] = str(domain)
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    argv = [sys.executable, "-m", "vpg_bringup.cli", "launch", graph, "--domain-id", str(domain)]
+    for param in params or []:
+        argv += ["--param", param]
+    if record:
+        argv += ["--record", record]
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            stdin=subprocess.DEVNULL, start_new_session=True, errors="replace")
+    tail: list[str] = []
+
+    def relay():
+        for line in proc.stdout:
+            tail.append(line)
+            del tail[:-200]
+            if log_stream is not None:
+                log_stream.write(line)
+                log_stream.flush()
+
+    threading.Thread(target=relay, daemon=True).start()
+    try:
+        yield proc
+    except Exception:
+        if proc.poll() is not None:
+            sys.stderr.write("".join(tail[-40:]))
+        raise
+    finally:
+        if proc.poll() is None:
+            os.kill(proc.pid, signal.SIGINT)
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
