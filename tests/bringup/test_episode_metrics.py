@@ -30,7 +30,7 @@ def test_run_fails_after_more_than_ten_consecutive_no_change_actions():
 
 def test_a_change_resets_the_no_change_counter():
     outcomes = ([(PUSH, False, False)] * 10 + [(PUSH, False, True)]) * 2 + [(GRASP, True, True)]
-    record = run(1, outcomes)
+    record = run(1, outcomes, max_actions=100)
     assert record.complete and record.actions == 23
 
 
@@ -49,3 +49,8 @@ def test_metrics_follow_the_original_evaluate_py():
 def test_no_complete_runs_give_zero_rates_not_errors():
     m = scenario_metrics("s", [RunRecord("s", 0, 3, actions=11, grasp_attempts=2)])
     assert (m.completion, m.grasp_success, m.action_efficiency) == (0.0, 0.0, 0.0)
+
+
+def test_action_cap_ends_a_run_that_keeps_changing_things():
+    record = run(1, [(PUSH, False, True)] * 50)
+    assert record.actions == 15 and "cap" in record.end_reason
