@@ -1,0 +1,70 @@
+"""``vpg demo``: the README's main job.
+
+Starts the whole simulated graph on this CPU (sim_node, heightmap_node, policy_node with the
+shipped weights, executor_node recording to bags/), clears a few upstream test cases and one random
+scene with the greedy policy, and prints the paper's metrics table and what the bag holds.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import pathlib
+import sys
+
+from vpg_bringup.episode import markdown_table, scenario_metrics
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="vpg demo", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--cases", type=int, default=2, help="how many upstream test cases to clear")
+    parser.add_argument("--random", type=int, default=10, help="objects in the random scene (0: none)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--record", default=None, help="bag name (default: demo-<time>)")
+    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/demo"))
+    parser.add_argument("--graph-log", type=pathlib.Path, default=pathlib.Path("runs/demo/graph.log"),
+                        help="where the nodes' own output goes")
+    parser.add_argument("--json", action="store_true")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from vpg_bringup.evaluate_cli import default_test_case_dir, evaluate_scenarios, write_reports
+    from vpg_bringup.graph_client import GraphClient, GraphUnavailable
+    from vpg_bringup.graph_process import launched_graph
+    from vpg_perception.cell_config import find_config_dir
+
+    record = args.record or f"demo-{datetime.datetime.now():%Y%m%d-%H%M%S}"
+    cases = sorted(default_test_case_dir().glob("*.txt"))[: args.cases]
+    scenarios = [(p.stem, 0, str(p)) for p in cases]
+    if args.random:
+        scenarios.append((f"random-{args.random}", args.random, ""))
+    args.out.mkdir(parents=True, exist_ok=True)
+    args.graph_log.parent.mkdir(parents=True, exist_ok=True)
+    print(f"vpg demo: starting the simulated graph (node logs: {args.graph_log}), recording bags/{record}.mcap",
+          file=sys.stderr, flush=True)
+    with open(args.graph_log, "w") as log_stream:
+        try:
+            with launched_graph("sim", params=["policy_node:training=false"], record=record, log_stream=log_stream):
+                client = GraphClient()
+                try:
+                    client.wait_for_graph(timeout_s=180)
+                    records = evaluate_scenarios(client, scenarios, runs=1, seed=args.seed, max_no_change=10)
+                finally:
+                    client.close()
+        except (GraphUnavailable, RuntimeError) as error:
+            print(f"vpg demo: {error} (node output in {args.graph_log})", file=sys.stderr)
+            return 1
+    summary = write_reports(args.out, "vpg", records, {"weights": "shipped default", "seed": args.seed,
+                                                      "runs_per_scenario": 1, "bag": f"bags/{record}.mcap"})
+    print(markdown_table(("vpg", scenario_metrics(n, r)) for n, r in records.items()))
+    bag = find_config_dir().parent / "bags" / f"{record}.mcap"
+    if bag.exists():
+        from vpg_bringup.cli import main as vpg
+        vpg(["bag", "info", str(bag)])
+    print(f"reports in {args.out}/evaluation.{{json,md,png}}; recording {bag}", file=sys.stderr)
+    if args.json:
+        print(json.dumps({"scenarios": summary["scenarios"], "bag": str(bag)}))
+    return 0
