@@ -1,0 +1,132 @@
+"""Executor settings: joint limits, speeds, primitive geometry, gripper widths.
+
+One dataclass, filled from the ``executor_node`` section (overlaid on the shared ``/**`` section)
+of ``config/sim_cell.yaml`` or ``config/real_cell.yaml``; the node declares the same names as ROS
+parameters with these defaults. Metres, radians, seconds.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Mapping
+
+import numpy as np
+
+UR5_JOINT_NAMES = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
+                   "wrist_1_joint", "wrist_2_joint", "wrist_3_joint")
+
+
+@dataclasses.dataclass(frozen=True)
+class MotionLimits:
+    """Per-joint limits used by the trajectory generator and the safety checks.
+
+    position_rad: symmetric +- position limit per joint; velocity_rad_s, acceleration_rad_s2,
+    jerk_rad_s3: per-joint maxima (already multiplied by the speed scaling where ``scaled`` says).
+    """
+
+    position_rad: tuple[float, ...]
+    velocity_rad_s: tuple[float, ...]
+    acceleration_rad_s2: tuple[float, ...]
+    jerk_rad_s3: tuple[float, ...]
+
+    def scaled(self, factor: float) -> "MotionLimits":
+        """Velocity x factor, acceleration x factor^2, jerk x factor^3 (the same path, slowed)."""
+        if not 0.0 < factor <= 1.0:
+            raise ValueError(f"speed scaling must be in (0, 1], got {factor}")
+        return MotionLimits(self.position_rad,
+                            tuple(v * factor for v in self.velocity_rad_s),
+                            tuple(a * factor ** 2 for a in self.acceleration_rad_s2),
+                            tuple(j * factor ** 3 for j in self.jerk_rad_s3))
+
+
+@dataclasses.dataclass(frozen=True)
+class ExecutorConfig:
+    """Everything the executor library needs besides the cell geometry (CellConfig)."""
+
+    joint_names: tuple[str, ...] = UR5_JOINT_NAMES
+    # +- rad per joint (UR5: +-2 pi; the elbow is kept to +-pi to avoid self-collision).
+    joint_position_limits: tuple[float, ...] = (2 * math.pi, 2 * math.pi, math.pi, 2 * math.pi, 2 * math.pi, 2 * math.pi)
+    # UR5 joint speed limit: 180 deg/s.
+    joint_velocity_limit: float = math.pi
+    # Conservative joint acceleration (the UR5 allows far more; slower is gentler on the objects).
+    joint_acceleration_limit: float = 4.0
+    joint_jerk_limit: float = 40.0
+    # Fraction of the limits above that motions use (0, 1].
+    speed_scaling: float = 1.0
+    # Trajectory sampling rate (the UR controller's 125 Hz).
+    sample_rate_hz: float = 125.0
+    # Straight-line tool motions (grasp descent, push stroke): tool speed and acceleration caps.
+    linear_speed_m_s: float = 0.2
+    linear_acceleration_m_s2: float = 1.0
+    home_joint_positions: tuple[float, ...] = (1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0)
+    # Commanded tool positions must lie within the workspace grown by this margin.
+    workspace_margin_m: float = 0.02
+    # Lowest TCP height above the table for any trajectory sample (except when descending on purpose).
+    min_tcp_height_m: float = 0.005
+    # Height above the target at which approaches and lifts start / end.
+    approach_height_m: float = 0.15
+    # Grasp: descend this far below the local top, but never below table + grasp_min_height_m.
+    grasp_depth_m: float = 0.04
+    grasp_min_height_m: float = 0.02
+    # Push: TCP this far above the local top at the start pixel; stroke length.
+    push_height_m: float = 0.01
+    push_min_height_m: float = 0.01
+    push_length_m: float = 0.1
+    # Gripper opening, metres: fully open, and widths at or below which a grasp counts as empty.
+    gripper_open_width_m: float = 0.085
+    gripper_closed_width_m: float = 0.0
+    grasp_success_min_width_m: float = 0.008
+    # Execution watch: final joint error tolerance and extra time past the trajectory's end.
+    goal_tolerance_rad: float = 0.02
+    goal_time_tolerance_s: float = 2.0
+    gripper_timeout_s: float = 2.0
+    # Half size of the heightmap window (metres) whose maximum is the "local top" under the tool.
+    local_top_radius_m: float = 0.01
+
+    @property
+    def limits(self) -> MotionLimits:
+        """Joint limits with the speed scaling applied."""
+        raw = MotionLimits(tuple(self.joint_position_limits), (self.joint_velocity_limit,) * 6,
+                           (self.joint_acceleration_limit,) * 6, (self.joint_jerk_limit,) * 6)
+        return raw.scaled(self.speed_scaling)
+
+    @property
+    def home(self) -> np.ndarray:
+        return np.asarray(self.home_joint_positions, dtype=float)
+
+    @property
+    def sample_period_s(self) -> float:
+        return 1.0 / self.sample_rate_hz
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first bad setting."""
+        if len(self.joint_names) != 6 or len(self.joint_position_limits) != 6 or len(self.home_joint_positions) != 6:
+            raise ValueError("joint_names, joint_position_limits and home_joint_positions need 6 entries each")
+        for name in ("joint_velocity_limit", "joint_acceleration_limit", "joint_jerk_limit", "sample_rate_hz",
+                     "linear_speed_m_s", "linear_acceleration_m_s2", "push_length_m", "gripper_open_width_m"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if not 0.0 < self.speed_scaling <= 1.0:
+            raise ValueError(f"speed_scaling must be in (0, 1], got {self.speed_scaling}")
+        outside = [i for i in range(6) if abs(self.home_joint_positions[i]) > self.joint_position_limits[i]]
+        if outside:
+            raise ValueError(f"home_joint_positions joints {outside} lie outside joint_position_limits")
+
+    @classmethod
+    def from_parameters(cls, params: Mapping[str, Any]) -> "ExecutorConfig":
+        """From a flat parameter mapping; unknown keys are ignored, missing ones keep defaults."""
+        values = {}
+        for field in dataclasses.fields(cls):
+            if field.name in params:
+                default = field.default
+                value = params[field.name]
+                values[field.name] = tuple(value) if isinstance(default, tuple) else type(default)(value)
+        config = cls(**values)
+        config.validate()
+        return config
+
+    @classmethod
+    def parameter_defaults(cls) -> dict[str, Any]:
+        """Name -> default, for declaring the ROS parameters (tuples become lists)."""
+        return {f.name: (list(f.default) if isinstance(f.default, tuple) else f.default)
+                for f in dataclasses.fields(cls)}

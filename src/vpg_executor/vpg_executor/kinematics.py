@@ -1,0 +1,225 @@
+"""UR5 forward and analytic inverse kinematics (standard UR DH), with the RG2 tool offset.
+
+Frames: ``base_link`` is the DH base frame, ``tool0`` is DH frame 6, and the tool centre point
+(TCP, between the fingertips) is ``tool0`` translated by ``tool_length`` metres along tool0 +z.
+Joint angles are radians, DH zeros; positions are metres in ``base_link``; rotations are 3x3.
+
+The closed form follows Hawkins, "Analytic Inverse Kinematics for the Universal Robots UR-5/UR-10
+Arms" (2013): up to 8 solutions (shoulder left/right x wrist up/down x elbow up/down). ``solve``
+wraps each into the joint limits, keeps those whose FK reproduces the pose, and returns the one
+nearest the current joints.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Sequence
+
+import numpy as np
+
+# Published UR5 DH parameters (metres, radians).
+UR5_D = (0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823)
+UR5_A = (0.0, -0.425, -0.39225, 0.0, 0.0, 0.0)
+UR5_ALPHA = (math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0)
+TWO_PI = 2.0 * math.pi
+
+
+class IKError(ValueError):
+    """A tool pose has no usable joint solution; the message says why."""
+
+
+def top_down_rotation(yaw_rad: float) -> np.ndarray:
+    """TCP rotation ``Rz(yaw) @ Rx(pi)``: tool x = (cos yaw, sin yaw, 0) is the jaw closing
+    direction, tool z points down (-z of base_link)."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    return np.array([[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]])
+
+
+def rotation_to_quaternion(rotation: np.ndarray) -> np.ndarray:
+    """3x3 rotation -> unit quaternion ``[qx, qy, qz, qw]`` (qw >= 0)."""
+    m = rotation
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    if trace > 0:
+        s = 2.0 * math.sqrt(trace + 1.0)
+        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        q = [0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
+    elif m[1, 1] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        q = [(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
+    else:
+        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s]
+    q = np.array(q)
+    q /= np.linalg.norm(q)
+    return -q if q[3] < 0 else q
+
+
+def rotation_angle_between(r1: np.ndarray, r2: np.ndarray) -> float:
+    """Angle of ``r1^T r2`` in radians (0 when equal)."""
+    # atan2 of the axis and trace parts stays accurate near 0, where acos of the trace does not.
+    m = r1.T @ r2
+    sin_part = 0.5 * math.sqrt((m[2, 1] - m[1, 2]) ** 2 + (m[0, 2] - m[2, 0]) ** 2 + (m[1, 0] - m[0, 1]) ** 2)
+    return math.atan2(sin_part, (m[0, 0] + m[1, 1] + m[2, 2] - 1.0) / 2.0)
+
+
+def _dh_batch(theta: np.ndarray, d: float, a: float, alpha: float) -> np.ndarray:
+    """(N, 4, 4) standard DH transforms Rz(theta) Tz(d) Tx(a) Rx(alpha)."""
+    ct, st = np.cos(theta), np.sin(theta)
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    out = np.zeros((len(theta), 4, 4))
+    out[:, 0, 0], out[:, 0, 1], out[:, 0, 2], out[:, 0, 3] = ct, -st * ca, st * sa, a * ct
+    out[:, 1, 0], out[:, 1, 1], out[:, 1, 2], out[:, 1, 3] = st, ct * ca, -ct * sa, a * st
+    out[:, 2, 1], out[:, 2, 2], out[:, 2, 3] = sa, ca, d
+    out[:, 3, 3] = 1.0
+    return out
+
+
+def _inv_batch(t: np.ndarray) -> np.ndarray:
+    """Inverse of rigid transforms (N, 4, 4)."""
+    out = np.zeros_like(t)
+    r_t = np.swapaxes(t[:, :3, :3], 1, 2)
+    out[:, :3, :3] = r_t
+    out[:, :3, 3] = -(r_t @ t[:, :3, 3:4])[:, :, 0]
+    out[:, 3, 3] = 1.0
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class UR5Kinematics:
+    """UR5 + RG2 kinematics.
+
+    tool_length_m: TCP offset along tool0 +z, metres.
+    position_limits_rad: symmetric +- limit per joint (joint i must lie in [-l_i, l_i]).
+    """
+
+    tool_length_m: float = 0.215
+    position_limits_rad: tuple[float, ...] = (TWO_PI, TWO_PI, math.pi, TWO_PI, TWO_PI, TWO_PI)
+
+    def forward_tool0(self, q: Sequence[float]) -> np.ndarray:
+        """4x4 pose of tool0 in base_link for joints ``q`` (6, rad)."""
+        return self.forward_tool0_batch(np.asarray(q, dtype=float))[0]
+
+    def forward(self, q: Sequence[float]) -> np.ndarray:
+        """4x4 pose of the TCP in base_link."""
+        t = self.forward_tool0(q)
+        t[:3, 3] = t[:3, 3] + self.tool_length_m * t[:3, 2]
+        return t
+
+    def tcp_position(self, q: Sequence[float]) -> np.ndarray:
+        return self.forward(q)[:3, 3]
+
+    def forward_tool0_batch(self, q: np.ndarray) -> np.ndarray:
+        """(N, 4, 4) tool0 poses for joints ``q`` (N, 6), rad."""
+        q = np.asarray(q, dtype=float).reshape(-1, 6)
+        t = _dh_batch(q[:, 0], UR5_D[0], UR5_A[0], UR5_ALPHA[0])
+        for i in range(1, 6):
+            t = t @ _dh_batch(q[:, i], UR5_D[i], UR5_A[i], UR5_ALPHA[i])
+        return t
+
+    def all_solutions_tool0(self, target: np.ndarray) -> np.ndarray:
+        """Every analytic solution (K <= 8, 6) in (-pi, pi] for a tool0 pose (4x4); raises IKError
+        when there is none. Computed for all branches at once (numpy batches keep IK fast)."""
+        d1, _, _, d4, d5, d6 = UR5_D
+        a2, a3 = UR5_A[1], UR5_A[2]
+        p06 = target[:3, 3]
+        r = target[:3, :3]
+        p05 = p06 - d6 * r[:, 2]
+        radius = math.hypot(p05[0], p05[1])
+        if radius < abs(d4):
+            raise IKError(f"wrist centre {p05.round(4).tolist()} lies within {d4} m of the base z axis "
+                          "(the shoulder cannot reach it); move the target away from the base axis")
+        psi = math.atan2(p05[1], p05[0])
+        phi = math.acos(d4 / radius)
+        theta1 = np.repeat([psi + phi + math.pi / 2, psi - phi + math.pi / 2], 2)
+        s1, c1 = np.sin(theta1), np.cos(theta1)
+        cos5 = (p06[0] * s1 - p06[1] * c1 - d4) / d6
+        wrist_ok = np.abs(cos5) <= 1.0 + 1e-9
+        if not wrist_ok.any():
+            raise IKError(f"tool0 target {p06.round(4).tolist()} with this orientation is out of the wrist's "
+                          "reach; move the target or change its orientation")
+        theta5 = np.arccos(np.clip(cos5, -1.0, 1.0)) * np.array([1.0, -1.0, 1.0, -1.0])
+        s5 = np.sin(theta5)
+        # At the wrist singularity (sin theta5 = 0) theta6 is free: keep 0.
+        safe_s5 = np.where(np.abs(s5) < 1e-9, 1.0, s5)
+        theta6 = np.where(np.abs(s5) < 1e-9, 0.0,
+                          np.arctan2((-r[0, 1] * s1 + r[1, 1] * c1) / safe_s5, (r[0, 0] * s1 - r[1, 0] * c1) / safe_s5))
+        t01 = _dh_batch(theta1, d1, 0.0, UR5_ALPHA[0])
+        t46 = _dh_batch(theta5, d5, 0.0, UR5_ALPHA[4]) @ _dh_batch(theta6, d6, 0.0, UR5_ALPHA[5])
+        t14 = _inv_batch(t01) @ target @ _inv_batch(t46)
+        # Joints 2-4 are parallel to z1: the shoulder-elbow-wrist chain is planar in x1-y1.
+        p14x, p14y = t14[:, 0, 3], t14[:, 1, 3]
+        reach = np.hypot(p14x, p14y)
+        cos3 = (reach * reach - a2 * a2 - a3 * a3) / (2.0 * a2 * a3)
+        elbow_ok = wrist_ok & (np.abs(cos3) <= 1.0 + 1e-9)
+        if not elbow_ok.any():
+            raise IKError(f"tool0 target {p06.round(4).tolist()} is out of reach: shoulder-to-wrist distance "
+                          f"{reach[wrist_ok].min():.3f} m exceeds the arm's {abs(a2) + abs(a3):.3f} m; move the "
+                          "target closer to the base")
+        theta3 = np.concatenate([np.arccos(np.clip(cos3, -1.0, 1.0)), -np.arccos(np.clip(cos3, -1.0, 1.0))])
+        ok = np.concatenate([elbow_ok, elbow_ok])
+        rep = np.tile(np.arange(4), 2)
+        theta2 = np.arctan2(p14y[rep], p14x[rep]) - np.arctan2(a3 * np.sin(theta3), a2 + a3 * np.cos(theta3))
+        # R14 = Rz(theta2 + theta3 + theta4) up to the fixed alpha4 twist: its first column gives the sum.
+        theta234 = np.arctan2(t14[rep, 1, 0], t14[rep, 0, 0])
+        theta4 = theta234 - theta2 - theta3
+        q = np.stack([theta1[rep], theta2, theta3, theta4, theta5[rep], theta6[rep]], axis=1)[ok]
+        return np.arctan2(np.sin(q), np.cos(q))
+
+    def tool0_from_tcp(self, position: Sequence[float], rotation: np.ndarray) -> np.ndarray:
+        """4x4 tool0 pose that puts the TCP at ``position`` (m) with ``rotation`` (3x3)."""
+        t = np.eye(4)
+        t[:3, :3] = rotation
+        t[:3, 3] = np.asarray(position, dtype=float) - self.tool_length_m * rotation[:, 2]
+        return t
+
+    def _wrap_near(self, solutions: np.ndarray, reference: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For each solution (K, 6), the 2 pi-equivalent nearest ``reference`` joint by joint, moved
+        inside the limits where one exists; returns (wrapped (K, 6), inside_limits (K,))."""
+        limits = np.asarray(self.position_limits_rad, dtype=float)
+        wrapped = solutions + TWO_PI * np.round((reference - solutions) / TWO_PI)
+        wrapped = np.where(wrapped > limits + 1e-9, wrapped - TWO_PI, wrapped)
+        wrapped = np.where(wrapped < -limits - 1e-9, wrapped + TWO_PI, wrapped)
+        inside = np.all(np.abs(wrapped) <= limits + 1e-9, axis=1)
+        return wrapped, inside
+
+    def solve(self, position: Sequence[float], rotation: np.ndarray, current_q: Sequence[float]) -> np.ndarray:
+        """Joints (6, rad) that put the TCP at ``position`` (m, base_link) with ``rotation``, nearest
+        ``current_q`` (largest single-joint change smallest). Raises IKError with the reason when
+        the pose is unreachable or every solution breaks a joint limit."""
+        target = self.tool0_from_tcp(position, rotation)
+        reference = np.asarray(current_q, dtype=float)
+        raw = self.all_solutions_tool0(target)
+        wrapped, inside = self._wrap_near(raw, reference)
+        check = self.forward_tool0_batch(wrapped)
+        exact = (np.abs(check[:, :3, 3] - target[:3, 3]).max(axis=1) <= 1e-6) & \
+                (np.abs(check[:, :3, :3] - target[:3, :3]).reshape(-1, 9).max(axis=1) <= 1e-6)
+        usable = inside & exact
+        if not usable.any():
+            raise IKError(f"TCP target {np.round(position, 4).tolist()}: {len(raw)} IK solutions, "
+                          f"{int((~inside).sum())} outside the joint limits, {int((~exact).sum())} not verified "
+                          "by FK; choose another pose")
+        candidates = wrapped[usable]
+        delta = np.abs(candidates - reference)
+        cost = delta.max(axis=1) + 1e-3 * delta.sum(axis=1)
+        return candidates[int(np.argmin(cost))]
+
+    def solve_top_down(self, position: Sequence[float], yaw_rad: float, current_q: Sequence[float]) -> np.ndarray:
+        """``solve`` for a top-down tool with yaw ``yaw_rad`` (see top_down_rotation). A top-down
+        gripper is symmetric under a half turn, so yaw and yaw + pi are both tried and the
+        solution nearer ``current_q`` wins (the wrist never spins needlessly)."""
+        best, best_cost, errors = None, None, []
+        for yaw in (yaw_rad, yaw_rad + math.pi):
+            try:
+                q = self.solve(position, top_down_rotation(yaw), current_q)
+            except IKError as error:
+                errors.append(str(error))
+                continue
+            delta = np.abs(q - np.asarray(current_q, dtype=float))
+            cost = (delta.max(), delta.sum())
+            if best_cost is None or cost < best_cost:
+                best, best_cost = q, cost
+        if best is None:
+            raise IKError(errors[0])
+        return best

@@ -1,0 +1,179 @@
+"""The motion interface the primitives are handed (ravens style): an ``Arm`` that plans, checks
+and executes moves through a ``MotionBackend`` (the in-process SimCell adapter, the ROS topic
+adapter, or anything else that runs a joint trajectory and a gripper). Primitives never see
+PyBullet or rclpy.
+
+Every commanded TCP position must lie in the workspace (grown by a margin) and above the table,
+except poses passed with ``allow_outside_workspace`` (the drop pose); every trajectory sample must
+respect the joint limits and keep the TCP above the table. Anything else raises SafetyError
+before it is sent.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+from typing import Callable, Protocol, Sequence
+
+import numpy as np
+
+from vpg_perception.cell_config import CellConfig
+
+from .config import ExecutorConfig
+from .kinematics import IKError, UR5Kinematics, top_down_rotation
+from .trajectory import JointTrajectory, TrajectoryError, plan_joint_motion, plan_tool_line
+
+LOG = logging.getLogger(__name__)
+
+
+class MotionError(RuntimeError):
+    """A motion failed while executing (time-out, blocked arm, driver error); says why."""
+
+
+class SafetyError(ValueError):
+    """A commanded pose or trajectory breaks a safety rule; refused before it was sent."""
+
+
+class Cancelled(RuntimeError):
+    """The caller cancelled the primitive; the arm has been stopped."""
+
+
+class MotionBackend(Protocol):
+    """What a cell offers the Arm. Implementations block until the motion ends."""
+
+    def joint_positions(self) -> np.ndarray:
+        """Measured joints (6,), rad."""
+
+    def execute(self, trajectory: JointTrajectory, should_stop: Callable[[], bool]) -> None:
+        """Run ``trajectory`` from its first sample to its end, then confirm the goal; raise
+        MotionError with the reason on a time-out or failure. When ``should_stop()`` turns true,
+        stop the arm where it is and raise Cancelled."""
+
+    def command_gripper(self, width_m: float, should_stop: Callable[[], bool]) -> float:
+        """Move the fingers towards ``width_m`` and wait until they stop; returns the width, m."""
+
+    def gripper_width(self) -> float:
+        """Measured finger opening, m."""
+
+
+@dataclasses.dataclass
+class MotionRecord:
+    """One executed motion: what it was for, the trajectory, and the commanded TCP target (m)."""
+
+    label: str
+    trajectory: JointTrajectory
+    tcp_target: np.ndarray | None
+
+
+class Arm:
+    """Safe moves of the UR5 + RG2 for the primitives (all positions in base_link, metres).
+
+    ``on_phase(name)`` is called at the start of each phase (feedback); ``should_stop()`` is polled
+    during motions (cancel). ``history`` keeps every executed motion of the current primitive.
+    """
+
+    def __init__(self, backend: MotionBackend, cell: CellConfig, config: ExecutorConfig,
+                 on_phase: Callable[[str], None] | None = None, should_stop: Callable[[], bool] | None = None,
+                 on_trajectory: Callable[[JointTrajectory], None] | None = None):
+        self.backend = backend
+        self.cell = cell
+        self.config = config
+        self.kinematics = UR5Kinematics(cell.tool_length, tuple(config.joint_position_limits))
+        self.on_phase = on_phase or (lambda name: None)
+        self.should_stop = should_stop or (lambda: False)
+        self.on_trajectory = on_trajectory or (lambda trajectory: None)
+        self.history: list[MotionRecord] = []
+
+    # -- checks ------------------------------------------------------------------------------
+    def check_tcp_target(self, position: Sequence[float], allow_outside_workspace: bool = False) -> np.ndarray:
+        """The target as an array, or SafetyError when it leaves the workspace (+ margin) or
+        lies below the table's safe height."""
+        p = np.asarray(position, dtype=float)
+        ws, margin = self.cell.workspace, self.config.workspace_margin_m
+        floor = self.cell.table_height + self.config.min_tcp_height_m
+        if p[2] < floor - 1e-9:
+            raise SafetyError(f"TCP target z={p[2]:.4f} m is below the table's safe height {floor:.4f} m; refused")
+        if not allow_outside_workspace:
+            inside = (ws.contains_xy(p[0], p[1], margin) and p[2] <= ws.z_max + margin)
+            if not inside:
+                raise SafetyError(f"TCP target {p.round(4).tolist()} lies outside the workspace "
+                                  f"{ws.as_flat()} (+{margin} m margin); refused")
+        return p
+
+    def check_trajectory(self, trajectory: JointTrajectory) -> None:
+        """SafetyError when a sample breaks a joint limit or puts the TCP below the table."""
+        limits = np.asarray(self.config.joint_position_limits)
+        bad = np.abs(trajectory.positions_rad) > limits + 1e-9
+        if bad.any():
+            row, joint = np.argwhere(bad)[0]
+            raise SafetyError(f"{trajectory.label}: joint {joint} reaches {trajectory.positions_rad[row, joint]:.3f} rad "
+                              f"beyond +-{limits[joint]:.3f}; refused")
+        # Every 4th sample (32 ms) is dense enough for a TCP moving at well under 1 m/s.
+        samples = trajectory.positions_rad[::4]
+        tcp_z = self._tcp_heights(np.vstack([samples, trajectory.positions_rad[-1:]]))
+        floor = self.cell.table_height + self.config.min_tcp_height_m
+        if tcp_z.min() < floor - 1e-6:
+            raise SafetyError(f"{trajectory.label}: the TCP would dip to z={tcp_z.min():.4f} m, below the table's "
+                              f"safe height {floor:.4f} m; refused")
+
+    def _tcp_heights(self, q: np.ndarray) -> np.ndarray:
+        poses = self.kinematics.forward_tool0_batch(q)
+        return poses[:, 2, 3] + self.kinematics.tool_length_m * poses[:, 2, 2]
+
+    # -- moves -------------------------------------------------------------------------------
+    def phase(self, name: str) -> None:
+        if self.should_stop():
+            raise Cancelled(f"cancelled before {name}")
+        self.on_phase(name)
+
+    def _run(self, trajectory: JointTrajectory, tcp_target: np.ndarray | None) -> None:
+        self.check_trajectory(trajectory)
+        self.on_trajectory(trajectory)
+        self.backend.execute(trajectory, self.should_stop)
+        self.history.append(MotionRecord(trajectory.label, trajectory, tcp_target))
+
+    def tcp_position(self) -> np.ndarray:
+        return self.kinematics.tcp_position(self.backend.joint_positions())
+
+    def move_joints(self, q_goal: Sequence[float], label: str = "move_joints") -> None:
+        """Time-optimal joint motion to ``q_goal`` (rad)."""
+        trajectory = plan_joint_motion(self.backend.joint_positions(), q_goal, self.config.limits,
+                                       self.config.joint_names, self.config.sample_period_s, label)
+        self._run(trajectory, None)
+
+    def move_home(self) -> None:
+        self.move_joints(self.config.home, "home")
+
+    def move_to(self, position: Sequence[float], yaw_rad: float, label: str,
+                allow_outside_workspace: bool = False) -> None:
+        """Joint-space motion to a top-down TCP pose (IK nearest the current joints)."""
+        p = self.check_tcp_target(position, allow_outside_workspace)
+        q_goal = self.kinematics.solve_top_down(p, yaw_rad, self.backend.joint_positions())
+        trajectory = plan_joint_motion(self.backend.joint_positions(), q_goal, self.config.limits,
+                                       self.config.joint_names, self.config.sample_period_s, label)
+        self._run(trajectory, p)
+
+    def move_line(self, position: Sequence[float], label: str, speed_m_s: float | None = None) -> None:
+        """Straight TCP line from here to ``position`` keeping the current tool orientation."""
+        p = self.check_tcp_target(position)
+        q_now = self.backend.joint_positions()
+        rotation = self.kinematics.forward(q_now)[:3, :3]
+        trajectory = plan_tool_line(self.kinematics, q_now, p, rotation, self.config.limits, self.config.joint_names,
+                                    speed_m_s or self.config.linear_speed_m_s, self.config.linear_acceleration_m_s2,
+                                    self.config.sample_period_s, label=label)
+        self._run(trajectory, p)
+
+    def set_gripper(self, width_m: float) -> float:
+        return self.backend.command_gripper(width_m, self.should_stop)
+
+    def open_gripper(self) -> float:
+        return self.set_gripper(self.config.gripper_open_width_m)
+
+    def close_gripper(self) -> float:
+        return self.set_gripper(self.config.gripper_closed_width_m)
+
+    def gripper_width(self) -> float:
+        return self.backend.gripper_width()
+
+
+__all__ = ["Arm", "Cancelled", "IKError", "MotionBackend", "MotionError", "MotionRecord", "SafetyError",
+           "TrajectoryError", "top_down_rotation"]
