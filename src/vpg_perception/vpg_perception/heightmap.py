@@ -23,10 +23,13 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["compute_heightmap", "HeightmapProjector", "depth_mm_to_m", "workspace_limits", "grid_shape"]
+from .cell_config import Workspace
+
+__all__ = ["compute_heightmap", "HeightmapProjector", "HeightmapData", "depth_mm_to_m", "workspace_limits", "grid_shape"]
 
 # 16UC1 depth (RealSense, our sim) is millimetres; 0 means "no return".
 DEPTH_MM_TO_M = np.float32(0.001)
+_RGB = np.dtype("V3")
 
 
 def depth_mm_to_m(depth_mm: np.ndarray) -> np.ndarray:
@@ -103,19 +106,43 @@ class HeightmapProjector:
             raise ValueError(f"image shape must be positive (height, width), got {self.image_shape}")
         self.image_shape = (height, width)
         k = self.intrinsics
-        # A pixel (u, v) at depth d lands at  d * (R @ [(u-cx)/fx, (v-cy)/fy, 1]) + t  in base_link:
-        # R @ ray is fixed per camera, so it is computed once here.
+        limits, res = self.workspace, self.resolution
+        # A pixel (u, v) at depth d lands at  d * (R @ [(u-cx)/fx, (v-cy)/fy, 1]) + t  in base_link.
+        # Per pixel that is linear in d, so everything but d is computed once here: the fractional
+        # grid column and row, d * a + b (cells are their floor), and the height d * a_z + t_z.
         u = np.arange(width, dtype=np.float64)
         v = np.arange(height, dtype=np.float64)
-        ray_x = np.broadcast_to((u - k[0, 2]) / k[0, 0], (height, width)).ravel()
-        ray_y = np.broadcast_to(((v - k[1, 2]) / k[1, 1])[:, None], (height, width)).ravel()
-        rot = self.camera_pose[:3, :3]
-        self._coef = [rot[a, 0] * ray_x + rot[a, 1] * ray_y + rot[a, 2] for a in range(3)]
-        self._offset = self.camera_pose[:3, 3].copy()
-        n = height * width
-        self._buf = [np.empty(n) for _ in range(3)]
-        self._mask = np.empty(n, dtype=bool)
-        self._tmp_mask = np.empty(n, dtype=bool)
+        ray_x = np.broadcast_to((u - k[0, 2]) / k[0, 0], (height, width))
+        ray_y = np.broadcast_to(((v - k[1, 2]) / k[1, 1])[:, None], (height, width))
+        rot, offset = self.camera_pose[:3, :3], self.camera_pose[:3, 3]
+        coef = [rot[a, 0] * ray_x + rot[a, 1] * ray_y + rot[a, 2] for a in range(3)]
+        self._col_a = coef[0] / res
+        self._col_b = (offset[0] - limits[0, 0]) / res
+        self._row_a = coef[1] / res
+        self._row_b = (offset[1] - limits[1, 0]) / res
+        self._z_a = coef[2]
+        self._z_b = offset[2]
+        self._cols_f = (limits[0, 1] - limits[0, 0]) / res
+        self._rows_f = (limits[1, 1] - limits[1, 0]) / res
+        # x < x_max, and never a column past the grid when the workspace is not whole cells.
+        self._col_limit = min(self._cols_f, float(self.shape[1]))
+        self._row_limit = min(self._rows_f, float(self.shape[0]))
+        # The depth interval [lo, hi) per pixel that can land inside the workspace box (and below
+        # z_max), widened a little: a cheap float32 pre-filter that finds the image crop to work on;
+        # the exact float64 tests below decide.
+        lo = np.zeros((height, width))
+        hi = np.full((height, width), np.inf)
+        for a, b, low, high in ((self._col_a, self._col_b, 0.0, self._cols_f),
+                                (self._row_a, self._row_b, 0.0, self._rows_f),
+                                (self._z_a, self._z_b, -np.inf, limits[2, 1])):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                d_low, d_high = (low - b) / a, (high - b) / a
+            inside_at_any_depth = (b >= low) & (b < high)
+            lo = np.maximum(lo, np.where(a > 0, d_low, np.where(a < 0, d_high, np.where(inside_at_any_depth, 0, np.inf))))
+            hi = np.minimum(hi, np.where(a > 0, d_high, np.where(a < 0, d_low, np.where(inside_at_any_depth, np.inf, 0))))
+        self._lo = (lo * (1 - 1e-5) - 1e-9).astype(np.float32)
+        self._hi = (hi * (1 + 1e-5) + 1e-9).astype(np.float32)
+        self._lo_positive = bool(np.all(self._lo > 0))
 
     def matches(self, intrinsics: Any, camera_pose: Any, workspace: Any, resolution: float,
                 image_shape: tuple[int, int]) -> bool:
@@ -136,45 +163,52 @@ class HeightmapProjector:
             raise ValueError(f"depth must be {height}x{width} (aligned to colour), got {depth_m.shape}")
         if depth_m.dtype.kind != "f":
             raise ValueError(f"depth_m must be float metres, got {depth_m.dtype}; convert 16UC1 with depth_mm_to_m")
-        limits, res = self.workspace, self.resolution
         rows, cols = self.shape
-        depth = depth_m.reshape(-1)
-        px, py, pz = self._buf
-        mask, tmp = self._mask, self._tmp_mask
+        n_cells = rows * cols
+        depth32 = depth_m if depth_m.dtype == np.float32 else depth_m.astype(np.float32)
+        candidate = depth32 >= self._lo
+        candidate &= depth32 < self._hi
+        if not self._lo_positive:
+            candidate &= depth32 > 0
+        row_any = np.flatnonzero(candidate.any(axis=1))
+        if row_any.size == 0:
+            return np.zeros((rows, cols, 3), dtype=np.uint8), np.zeros((rows, cols), dtype=np.float32)
+        col_any = np.flatnonzero(candidate.any(axis=0))
+        crop = (slice(row_any[0], row_any[-1] + 1), slice(col_any[0], col_any[-1] + 1))
+        depth = depth_m[crop].astype(np.float64)
+        keep = candidate[crop]
         with np.errstate(invalid="ignore", over="ignore"):
-            np.multiply(depth, self._coef[0], out=px)
-            px += self._offset[0]
-            np.multiply(depth, self._coef[1], out=py)
-            py += self._offset[1]
-            np.multiply(depth, self._coef[2], out=pz)
-            pz += self._offset[2]
-            # NaN and +-inf depths fail the x test (inf * coef is +-inf, or NaN where coef is 0).
-            np.greater(depth, 0, out=mask)
-            mask &= np.greater_equal(px, limits[0, 0], out=tmp)
-            mask &= np.less(px, limits[0, 1], out=tmp)
-            mask &= np.greater_equal(py, limits[1, 0], out=tmp)
-            mask &= np.less(py, limits[1, 1], out=tmp)
-            mask &= np.less(pz, limits[2, 1], out=tmp)
-        index = np.flatnonzero(mask)
-        col = np.floor((px[index] - limits[0, 0]) / res).astype(np.intp)
-        row = np.floor((py[index] - limits[1, 0]) / res).astype(np.intp)
-        z = pz[index]
-        # x < x_max can still floor to cols when (x_max - x_min) / res is not a whole number of cells.
-        inside = (row < rows) & (col < cols)
-        if not inside.all():
-            index, row, col, z = index[inside], row[inside], col[inside], z[inside]
-        cell = row * cols + col
-        top = np.full(rows * cols, -np.inf)
+            colf = np.multiply(depth, self._col_a[crop])
+            colf += self._col_b
+            rowf = np.multiply(depth, self._row_a[crop])
+            rowf += self._row_b
+            z = np.multiply(depth, self._z_a[crop])
+            z += self._z_b
+            keep &= depth > 0
+            keep &= colf >= 0
+            keep &= colf < self._col_limit
+            keep &= rowf >= 0
+            keep &= rowf < self._row_limit
+            keep &= z < self.workspace[2, 1]
+            # Truncation is floor where colf, rowf >= 0, the only cells kept.
+            cell = rowf.astype(np.intp)
+            cell *= cols
+            cell += colf.astype(np.intp)
+        sel = np.flatnonzero(keep)
+        cell = cell.reshape(-1)[sel]
+        z = z.reshape(-1)[sel]
+        top = np.full(n_cells, -np.inf)
         np.maximum.at(top, cell, z)
         # Colour of the highest point: of the points that reach their cell's top, the last in image
-        # order wins the (sequential) fancy-index write.
-        is_top = z == top[cell]
-        color_flat = np.zeros((rows * cols, 3), dtype=np.uint8)
-        color_flat[cell[is_top]] = color.reshape(-1, 3)[index[is_top]]
-        seen = top > -np.inf
-        height_flat = np.zeros(rows * cols, dtype=np.float32)
-        height_flat[seen] = np.maximum(top[seen] - limits[2, 0], 0.0)
-        return color_flat.reshape(rows, cols, 3), height_flat.reshape(rows, cols)
+        # order wins the (sequential) fancy-index write. An RGB pixel moves as one 3-byte item.
+        is_top = np.flatnonzero(z == top[cell])
+        crop_rgb = np.ascontiguousarray(color[crop]).view(_RGB).reshape(-1)
+        color_hm = np.zeros(n_cells, dtype=_RGB)
+        color_hm[cell[is_top]] = crop_rgb[sel[is_top]]
+        color_hm = color_hm.view(np.uint8).reshape(rows, cols, 3)
+        # Unseen cells hold -inf, which the clip at 0 turns into the required 0.
+        height_hm = np.maximum(top - self.workspace[2, 0], 0.0).astype(np.float32).reshape(rows, cols)
+        return color_hm, height_hm
 
 
 _cached: list[HeightmapProjector] = []
@@ -201,3 +235,19 @@ def compute_heightmap(color: np.ndarray, depth_m: np.ndarray, intrinsics: Any, c
                                        float(resolution), image_shape)
         _cached[:] = [projector]
     return _cached[0].project(color, depth_m)
+
+
+@dataclasses.dataclass
+class HeightmapData:
+    """One heightmap as the policy and executor use it (no message types).
+
+    ``color`` rows x cols x 3 uint8 rgb; ``height`` rows x cols float32 metres above
+    ``workspace.z_min`` (0 = unseen); ``resolution`` metres per cell; ``workspace`` in base_link;
+    ``stamp_ns`` the stamp of the source camera images, nanoseconds.
+    """
+
+    color: np.ndarray
+    height: np.ndarray
+    resolution: float
+    workspace: Workspace
+    stamp_ns: int = 0
