@@ -1,0 +1,399 @@
+"""SimCell: the headless PyBullet UR5 + RG2 + RealSense cell, driven in-process (no ROS here).
+
+All poses are base_link (= PyBullet world: the robot base is at the origin), metres, radians,
+quaternions (x, y, z, w). Time is simulated time in seconds, advanced only by ``step``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import os
+import pathlib
+import tempfile
+from typing import Sequence
+
+import numpy as np
+import pybullet
+from pybullet_utils import bullet_client
+
+from vpg_perception.cell_config import CellConfig, find_config_dir, read_node_parameters
+from vpg_sim_bridge import camera as camera_model
+from vpg_sim_bridge.camera import RenderSettings
+from vpg_sim_bridge.gripper import Gripper
+from vpg_sim_bridge.objects import BlockAsset, load_block_asset
+from vpg_sim_bridge.robot_urdf import UR5_JOINT_NAMES, GripperGeometry, ur5_rg2_urdf
+from vpg_sim_bridge.scenes import DropSettings, random_drop
+from vpg_sim_bridge.test_cases import PlacedObject, parse_test_case
+from vpg_sim_bridge.trajectory_follower import (JointLimits, JointTrajectory, TrajectoryRejected,
+                                                make_trajectory)
+
+LOG = logging.getLogger(__name__)
+__all__ = ["SimCell", "ObjectPose", "TrajectoryRejected", "joint_limits_from_config"]
+
+
+@dataclasses.dataclass(frozen=True)
+class ObjectPose:
+    """Ground truth of one object: pose in base_link (metres, quaternion xyzw), colour RGB 0..1."""
+
+    name: str
+    mesh: str
+    color_rgb: tuple[float, float, float]
+    position: np.ndarray
+    quaternion_xyzw: np.ndarray
+    in_workspace: bool
+
+
+@dataclasses.dataclass(frozen=True)
+class PhysicsSettings:
+    """Solver and contact settings chosen so grasps hold and stacks settle (see the tests)."""
+
+    solver_iterations: int = 100
+    # While a scene drops and settles nothing is grasped: fewer iterations make resets fast.
+    scene_solver_iterations: int = 20
+    object_friction: float = 1.0
+    table_friction: float = 0.5
+    pad_friction: float = 1.5
+    # Without rolling resistance cylinders and half-cylinders rock and roll for seconds.
+    rolling_friction: float = 0.002
+    joint_position_gain: float = 0.3
+    joint_velocity_gain: float = 1.0
+    joint_efforts_nm: tuple[float, ...] = (150.0, 150.0, 150.0, 28.0, 28.0, 28.0)
+
+
+@dataclasses.dataclass
+class _Object:
+    body: int
+    placed: PlacedObject
+
+
+def joint_limits_from_config(params: dict) -> JointLimits:
+    """Joint names, position and velocity limits from the shared ``/**`` parameters."""
+    names = tuple(params.get("joint_names", UR5_JOINT_NAMES))
+    limits = tuple(float(v) for v in params.get("joint_position_limits", [2 * math.pi] * 2 + [math.pi] + [2 * math.pi] * 3))
+    return JointLimits(names, limits, float(params.get("joint_velocity_limit", math.pi)))
+
+
+class SimCell:
+    """PyBullet cell in DIRECT mode: UR5 with RG2-like gripper, table, VPG blocks, RealSense."""
+
+    def __init__(self, config: CellConfig, time_step_s: float = 1.0 / 240.0,
+                 physics: PhysicsSettings = PhysicsSettings(), drop: DropSettings = DropSettings(),
+                 render: RenderSettings = RenderSettings(), shared_params: dict | None = None):
+        self.config = config
+        self.time_step_s = float(time_step_s)
+        self.physics = physics
+        self.drop = drop
+        self.render_settings = render
+        if shared_params is None:
+            shared_params = read_node_parameters(config.source) if config.source else {}
+        self.limits = joint_limits_from_config(shared_params)
+        self.home_positions = np.asarray(shared_params.get(
+            "home_joint_positions", [1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]), dtype=np.float64)
+        self._gripper_geometry = GripperGeometry()
+        self._urdf_path = self._write_urdf()
+        self._assets: dict[str, BlockAsset] = {}
+        self._p = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+        self._view = camera_model.view_matrix(config.camera)
+        self._projection = camera_model.projection_matrix(config.camera, render)
+        self._objects: list[_Object] = []
+        self._trajectory: JointTrajectory | None = None
+        self._trajectory_start_s = 0.0
+        self._steps = 0
+        self._build_world()
+
+    # --- world -------------------------------------------------------------------------------
+    def _write_urdf(self) -> pathlib.Path:
+        text = ur5_rg2_urdf(self.config.tool_length, self.limits.position_rad, self.limits.velocity_rad_s,
+                            gripper=self._gripper_geometry)
+        folder = pathlib.Path(tempfile.gettempdir()) / f"vpg_sim_bridge_{os.getuid()}"
+        folder.mkdir(exist_ok=True)
+        path = folder / f"ur5_rg2_{abs(hash(text)) % 10**12}.urdf"
+        if not path.is_file():
+            tmp = path.with_suffix(f".tmp{os.getpid()}")
+            tmp.write_text(text)
+            os.replace(tmp, path)
+        return path
+
+    def _build_world(self) -> None:
+        p = self._p
+        p.resetSimulation()
+        p.setGravity(0, 0, -9.81)
+        p.setTimeStep(self.time_step_s)
+        p.setPhysicsEngineParameter(numSolverIterations=self.physics.solver_iterations, deterministicOverlappingPairs=1)
+        self._shapes: dict[str, tuple[int, int]] = {}
+        ws, top = self.config.workspace, self.config.table_height
+        # Table: covers the workspace with a margin, top at table_height; a floor 0.3 m below catches
+        # what falls off (the bin under drop_position is that floor: out of the workspace, out of view).
+        half = [(ws.x_max - ws.x_min) / 2 + 0.2, (ws.y_max - ws.y_min) / 2 + 0.08, 0.05]
+        centre = [(ws.x_max + ws.x_min) / 2, (ws.y_max + ws.y_min) / 2, top - 0.05]
+        self._table = p.createMultiBody(0, p.createCollisionShape(p.GEOM_BOX, halfExtents=half),
+                                        p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=[0.55, 0.55, 0.55, 1]),
+                                        basePosition=centre)
+        p.changeDynamics(self._table, -1, lateralFriction=self.physics.table_friction)
+        floor_half = [2.0, 2.0, 0.05]
+        self._floor = p.createMultiBody(0, p.createCollisionShape(p.GEOM_BOX, halfExtents=floor_half),
+                                        p.createVisualShape(p.GEOM_BOX, halfExtents=floor_half, rgbaColor=[0.3, 0.3, 0.3, 1]),
+                                        basePosition=[0, 0, top - 0.35])
+        self._robot = p.loadURDF(str(self._urdf_path), [0, 0, 0], [0, 0, 0, 1], useFixedBase=True,
+                                 flags=p.URDF_USE_INERTIA_FROM_FILE)
+        joints = {p.getJointInfo(self._robot, j)[1].decode(): j for j in range(p.getNumJoints(self._robot))}
+        links = {p.getJointInfo(self._robot, j)[12].decode(): j for j in range(p.getNumJoints(self._robot))}
+        missing = [n for n in self.limits.names if n not in joints]
+        if missing:
+            raise ValueError(f"joint_names {missing} are not UR5 joints ({list(UR5_JOINT_NAMES)}); fix the cell config")
+        self._arm_joints = [joints[n] for n in self.limits.names]
+        self._tcp_link = links["tcp"]
+        self._tool0_link = links["tool0"]
+        for j in range(-1, p.getNumJoints(self._robot)):
+            p.changeDynamics(self._robot, j, linearDamping=0.0, angularDamping=0.0)
+        self.gripper = Gripper(p, self._robot, joints["finger_left_joint"], joints["finger_right_joint"],
+                               self._gripper_geometry, self.physics.pad_friction)
+        self._objects = []
+        self._trajectory = None
+        self.set_joint_positions_now(self.home_positions)
+
+    def _asset(self, mesh: str) -> BlockAsset:
+        if mesh not in self._assets:
+            self._assets[mesh] = load_block_asset(mesh)
+        return self._assets[mesh]
+
+    def _collision_shape(self, asset: BlockAsset) -> int:
+        """Primitive shapes where the block is one (much cheaper contacts than a 100-vertex hull)."""
+        p = self._p
+        half = (asset.triangles.extents_m / 2).tolist()
+        if asset.primitive == "box":
+            return p.createCollisionShape(p.GEOM_BOX, halfExtents=half)
+        if asset.primitive == "cylinder":
+            return p.createCollisionShape(p.GEOM_CYLINDER, radius=half[0], height=2 * half[2])
+        return p.createCollisionShape(p.GEOM_MESH, fileName=str(asset.collision_path))
+
+    def _add_object(self, placed: PlacedObject) -> int:
+        p = self._p
+        asset = self._asset(placed.mesh)
+        if placed.mesh not in self._shapes:
+            collision = self._collision_shape(asset)
+            visual = p.createVisualShape(p.GEOM_MESH, fileName=str(asset.visual_path))
+            self._shapes[placed.mesh] = (collision, visual)
+        collision, visual = self._shapes[placed.mesh]
+        body = p.createMultiBody(asset.mass_kg, collision, visual, basePosition=list(placed.position),
+                                 baseOrientation=camera_model.matrix_to_quaternion(placed.rotation))
+        p.changeVisualShape(body, -1, rgbaColor=[*placed.color_rgb, 1.0])
+        p.changeDynamics(body, -1, lateralFriction=self.physics.object_friction, spinningFriction=self.physics.rolling_friction,
+                         rollingFriction=self.physics.rolling_friction, restitution=0.0)
+        self._objects.append(_Object(body, placed))
+        return body
+
+    # --- scenes ------------------------------------------------------------------------------
+    def reset_scene(self, num_objects: int = 10, test_case: str | None = None, seed: int = 0) -> int:
+        """Rebuild the cell with a random drop of ``num_objects`` (seeded) or a test-case file.
+
+        The robot goes to its home pose with the gripper open; returns the objects in the workspace.
+        """
+        self._build_world()
+        if test_case:
+            ws = self.config.workspace
+            placed = [o for o in parse_test_case(test_case)
+                      if ws.contains_xy(o.position[0], o.position[1]) and o.position[2] > ws.z_min - 0.05]
+            for obj in placed:
+                self._add_object(obj)
+            self._settle(max_s=1.0)
+        else:
+            self._p.setPhysicsEngineParameter(numSolverIterations=self.physics.scene_solver_iterations)
+            self._drop_objects(random_drop(int(num_objects), self.config.workspace, int(seed), self.drop))
+            self._p.setPhysicsEngineParameter(numSolverIterations=self.physics.solver_iterations)
+        count = self.objects_in_workspace()
+        LOG.info("scene reset (%s): %d objects in the workspace",
+                 f"test case {test_case}" if test_case else f"{num_objects} random, seed {seed}", count)
+        return count
+
+    def _drop_objects(self, placed: Sequence[PlacedObject]) -> None:
+        interval = max(1, int(round(self.drop.interval_s / self.time_step_s)))
+        for obj in placed:
+            body = self._add_object(obj)
+            self._lift_clear(body)
+            self.step(interval)
+        self._settle(self.drop.max_settle_s)
+
+    def _lift_clear(self, body: int) -> None:
+        """Raise a just-spawned body above any object its bounding box overlaps (no spawn inside)."""
+        p = self._p
+        others = {o.body for o in self._objects if o.body != body}
+        for _ in range(10):
+            lo, hi = p.getAABB(body)
+            hits = {b for b, _ in (p.getOverlappingObjects(lo, hi) or []) if b in others}
+            if not hits:
+                return
+            top = max(p.getAABB(b)[1][2] for b in hits)
+            position, orientation = p.getBasePositionAndOrientation(body)
+            p.resetBasePositionAndOrientation(body, [position[0], position[1], position[2] + top - lo[2] + 0.005],
+                                              orientation)
+
+    def _settle(self, max_s: float) -> None:
+        """Step until every object is still (or ``max_s`` of simulated time has passed)."""
+        check_every = max(1, int(round(0.05 / self.time_step_s)))
+        for _ in range(int(math.ceil(max_s / (check_every * self.time_step_s)))):
+            self.step(check_every)
+            if all(self._is_still(o.body) for o in self._objects):
+                return
+        LOG.info("objects still moving after %.1f s of settling", max_s)
+
+    def _is_still(self, body: int) -> bool:
+        linear, angular = self._p.getBaseVelocity(body)
+        return (np.linalg.norm(linear) < self.drop.still_speed_m_s
+                and np.linalg.norm(angular) < self.drop.still_angular_rad_s)
+
+    # --- time --------------------------------------------------------------------------------
+    @property
+    def sim_time_s(self) -> float:
+        return self._steps * self.time_step_s
+
+    def step(self, n: int = 1) -> None:
+        """Advance physics ``n`` steps of ``time_step_s``, driving an active trajectory."""
+        for _ in range(int(n)):
+            if self._trajectory is not None:
+                q, qd = self._trajectory.sample(self.sim_time_s + self.time_step_s - self._trajectory_start_s)
+                self._command_arm(q, qd)
+                if self.sim_time_s - self._trajectory_start_s >= self._trajectory.duration_s:
+                    self._trajectory = None
+            self._p.stepSimulation()
+            self._steps += 1
+
+    # --- arm ---------------------------------------------------------------------------------
+    def _command_arm(self, q: np.ndarray, qd: np.ndarray) -> None:
+        n = len(self._arm_joints)
+        self._p.setJointMotorControlArray(
+            self._robot, self._arm_joints, self._p.POSITION_CONTROL, targetPositions=list(q),
+            targetVelocities=list(qd), forces=list(self.physics.joint_efforts_nm),
+            positionGains=[self.physics.joint_position_gain] * n, velocityGains=[self.physics.joint_velocity_gain] * n)
+
+    def joint_positions(self) -> np.ndarray:
+        """Arm joint positions (6,), rad, in the config's joint order."""
+        return np.array([s[0] for s in self._p.getJointStates(self._robot, self._arm_joints)])
+
+    def joint_velocities(self) -> np.ndarray:
+        """Arm joint velocities (6,), rad/s."""
+        return np.array([s[1] for s in self._p.getJointStates(self._robot, self._arm_joints)])
+
+    def set_joint_positions_now(self, q: Sequence[float]) -> None:
+        """Teleport the arm to ``q`` (rad) at rest and hold it there; cancels a running trajectory."""
+        q = np.asarray(q, dtype=np.float64).reshape(-1)
+        if q.shape != (len(self._arm_joints),):
+            raise ValueError(f"need {len(self._arm_joints)} joint positions, got {q.shape}")
+        for joint, value in zip(self._arm_joints, q):
+            self._p.resetJointState(self._robot, joint, float(value), 0.0)
+        self._trajectory = None
+        self._command_arm(q, np.zeros_like(q))
+
+    def start_trajectory(self, times_s: Sequence[float], positions: np.ndarray,
+                         velocities: np.ndarray | None = None) -> None:
+        """Follow ``positions`` (N x 6 rad) reached at ``times_s`` (N,) after now; ``step`` drives it.
+
+        Raises TrajectoryRejected (nothing moves) on bad shapes, times or points past the limits.
+        """
+        self._trajectory = make_trajectory(self.joint_positions(), times_s, positions, self.limits, velocities)
+        self._trajectory_start_s = self.sim_time_s
+
+    @property
+    def trajectory_active(self) -> bool:
+        return self._trajectory is not None
+
+    def follow_trajectory(self, times_s: Sequence[float], positions: np.ndarray, settle_s: float = 0.2) -> None:
+        """Start a trajectory, step until it ends, then ``settle_s`` more seconds holding its end."""
+        self.start_trajectory(times_s, positions)
+        while self.trajectory_active:
+            self.step()
+        self.step(int(round(settle_s / self.time_step_s)))
+
+    def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Fingertip centre in base_link: position (3,) m, quaternion xyzw (4,) (tool0's orientation)."""
+        state = self._p.getLinkState(self._robot, self._tcp_link, computeForwardKinematics=True)
+        return np.array(state[4]), np.array(state[5])
+
+    def tool0_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """tool0 (DH frame 6) in base_link: position (3,) m, quaternion xyzw (4,)."""
+        state = self._p.getLinkState(self._robot, self._tool0_link, computeForwardKinematics=True)
+        return np.array(state[4]), np.array(state[5])
+
+    # --- gripper -----------------------------------------------------------------------------
+    def command_gripper(self, width_m: float) -> None:
+        """Open or close the jaws to ``width_m`` (0..0.110 m); ``step`` moves them."""
+        self.gripper.command(width_m)
+
+    def gripper_width(self) -> float:
+        """Opening between the pads, metres."""
+        return self.gripper.width_m()
+
+    def wait_gripper(self, timeout_s: float = 1.5) -> float:
+        """Step until the jaws reach the target or stall on an object (or ``timeout_s`` sim s); width m."""
+        still_steps, needed = 0, max(1, int(round(0.05 / self.time_step_s)))
+        for _ in range(int(round(timeout_s / self.time_step_s))):
+            self.step()
+            if abs(self.gripper.speed_m_s()) < 2e-3:
+                still_steps += 1
+                if still_steps >= needed:
+                    break
+            else:
+                still_steps = 0
+        return self.gripper_width()
+
+    # --- sensing -----------------------------------------------------------------------------
+    def render_camera(self) -> tuple[np.ndarray, np.ndarray]:
+        """Colour (480, 640, 3) uint8 RGB and metric z depth (480, 640) float32 m (0 = no return)."""
+        cam = self.config.camera
+        _, _, rgba, depth, _ = self._p.getCameraImage(
+            cam.width, cam.height, self._view, self._projection, shadow=0,
+            renderer=pybullet.ER_TINY_RENDERER, flags=pybullet.ER_NO_SEGMENTATION_MASK)
+        rgba = np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)
+        depth = np.asarray(depth, dtype=np.float32).reshape(cam.height, cam.width)
+        return np.ascontiguousarray(rgba[:, :, :3]), camera_model.linearize_depth(depth, self.render_settings)
+
+    def _in_workspace(self, position) -> bool:
+        ws = self.config.workspace
+        return ws.contains_xy(position[0], position[1]) and ws.z_min - 0.02 <= position[2] <= ws.z_max
+
+    def object_states(self) -> list[ObjectPose]:
+        """Ground-truth poses of every object (for evaluation and tests, never a policy input)."""
+        states = []
+        for obj in self._objects:
+            position, quaternion = self._p.getBasePositionAndOrientation(obj.body)
+            states.append(ObjectPose(obj.placed.name, obj.placed.mesh, obj.placed.color_rgb, np.array(position),
+                                     np.array(quaternion), self._in_workspace(position)))
+        return states
+
+    def objects_in_workspace(self) -> int:
+        return sum(1 for s in self.object_states() if s.in_workspace)
+
+    # --- for tests and tools ------------------------------------------------------------------
+    @property
+    def bullet(self):
+        """The PyBullet client (tests inspect contacts through it)."""
+        return self._p
+
+    @property
+    def robot_body(self) -> int:
+        return self._robot
+
+    @property
+    def table_body(self) -> int:
+        return self._table
+
+    def object_bodies(self) -> dict[str, int]:
+        return {o.placed.name: o.body for o in self._objects}
+
+    def object_asset(self, mesh: str) -> BlockAsset:
+        return self._asset(mesh)
+
+    def close(self) -> None:
+        """Disconnect the physics client."""
+        try:
+            self._p.disconnect()
+        except pybullet.error:
+            pass
+
+
+def default_cell(**kwargs) -> SimCell:
+    """A cell on ``config/sim_cell.yaml`` (tests, tools)."""
+    from vpg_perception.cell_config import load_cell_config
+
+    return SimCell(load_cell_config(find_config_dir() / "sim_cell.yaml"), **kwargs)

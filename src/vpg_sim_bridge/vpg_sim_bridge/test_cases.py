@@ -1,0 +1,79 @@
+"""Upstream VPG test-case files: ``MESH R G B X Y Z A B C`` per line (see the block-set README).
+
+Orientation: ``R_world = Rx(A) @ Ry(B) @ Rz(C) @ P[mesh]`` with the per-mesh pre-rotation ``P`` of
+``test_case_frame_fit.json``, applied to OBJ vertices relative to their bounding-box centre; the
+test-case frame is base_link. Positions are metres, angles radians.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import pathlib
+
+import numpy as np
+
+from vpg_sim_bridge.objects import objects_dir
+
+FRAME_FIT_FILE = "test_case_frame_fit.json"
+
+
+@dataclasses.dataclass(frozen=True)
+class PlacedObject:
+    """One object of a scene description: mesh, colour (RGB 0..1) and pose in base_link."""
+
+    name: str
+    mesh: str
+    color_rgb: tuple[float, float, float]
+    position: tuple[float, float, float]
+    rotation: np.ndarray  # 3x3, base_link <- re-centred OBJ frame
+
+
+def rot_x(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def rot_y(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+def rot_z(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def load_frame_fit(path: pathlib.Path | None = None) -> dict[str, np.ndarray]:
+    """Per-mesh pre-rotation P (3x3) from ``test_case_frame_fit.json``."""
+    path = path or objects_dir() / FRAME_FIT_FILE
+    data = json.loads(pathlib.Path(path).read_text())
+    return {mesh: np.asarray(entry["matrix"], dtype=np.float64)
+            for mesh, entry in data["P_apply_to_obj_vertices_first"].items()}
+
+
+def parse_test_case(path: str | pathlib.Path, frame_fit: dict[str, np.ndarray] | None = None) -> list[PlacedObject]:
+    """Every object of a test-case file (parked ones too), in file order, named ``object_<line>``."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"test case {path} not found; give a path to an upstream test-case file "
+                                f"(e.g. {objects_dir() / 'test-cases' / 'test-10-obj-00.txt'})")
+    frame_fit = frame_fit if frame_fit is not None else load_frame_fit()
+    objects = []
+    for number, line in enumerate(path.read_text().splitlines()):
+        fields = line.split()
+        if not fields:
+            continue
+        if len(fields) != 10:
+            raise ValueError(f"{path}:{number + 1}: expected 'MESH R G B X Y Z A B C', got {len(fields)} fields")
+        mesh = fields[0]
+        if mesh not in frame_fit:
+            raise ValueError(f"{path}:{number + 1}: mesh {mesh} has no frame fit in {FRAME_FIT_FILE}")
+        r, g, b, x, y, z, ea, eb, ec = (float(v) for v in fields[1:])
+        rotation = rot_x(ea) @ rot_y(eb) @ rot_z(ec) @ frame_fit[mesh]
+        objects.append(PlacedObject(f"object_{number}", mesh, (r, g, b), (x, y, z), rotation))
+    return objects
+
+
+def upstream_test_cases() -> list[pathlib.Path]:
+    """The 11 upstream test-case files, sorted."""
+    return sorted((objects_dir() / "test-cases").glob("test-10-obj-*.txt"))
