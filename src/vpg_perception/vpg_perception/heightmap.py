@@ -200,12 +200,14 @@ class HeightmapProjector:
         top = np.full(n_cells, -np.inf)
         np.maximum.at(top, cell, z)
         # Colour of the highest point: of the points that reach their cell's top, the last in image
-        # order wins the (sequential) fancy-index write. An RGB pixel moves as one 3-byte item.
+        # order wins the (sequential) fancy-index write of its pixel index; an RGB pixel then moves
+        # as one 3-byte item, and unseen cells read the black pixel appended at the end.
         is_top = np.flatnonzero(z == top[cell])
         crop_rgb = np.ascontiguousarray(color[crop]).view(_RGB).reshape(-1)
-        color_hm = np.zeros(n_cells, dtype=_RGB)
-        color_hm[cell[is_top]] = crop_rgb[sel[is_top]]
-        color_hm = color_hm.view(np.uint8).reshape(rows, cols, 3)
+        winner = np.full(n_cells, crop_rgb.size, dtype=np.intp)
+        winner[cell[is_top]] = sel[is_top]
+        crop_rgb = np.append(crop_rgb, np.zeros(1, dtype=_RGB))
+        color_hm = crop_rgb[winner].view(np.uint8).reshape(rows, cols, 3)
         # Unseen cells hold -inf, which the clip at 0 turns into the required 0.
         height_hm = np.maximum(top - self.workspace[2, 0], 0.0).astype(np.float32).reshape(rows, cols)
         return color_hm, height_hm

@@ -1,0 +1,156 @@
+"""Camera frames -> heightmaps, with the checks a node needs to survive bad input (pure: no
+rclpy, no message types; heightmap_node converts messages and calls this).
+
+Every frame handed in is either accepted (queued for pairing) or rejected with a reason
+(``FrameRejected``); the counts are kept in ``PipelineStats`` for /diagnostics. A rejected frame
+never disturbs the state built from good ones (intrinsics, queued frames).
+"""
+from __future__ import annotations
+
+import collections
+import dataclasses
+import logging
+
+import numpy as np
+
+from .cell_config import Workspace
+from .heightmap import HeightmapData, compute_heightmap
+from .stamp_pairing import StampPairer
+
+_log = logging.getLogger(__name__)
+
+SOURCES = ("color", "depth", "color_info", "depth_info", "pair")
+
+
+class FrameRejected(ValueError):
+    """A frame or camera_info that was refused; ``source`` is one of SOURCES."""
+
+    def __init__(self, source: str, reason: str):
+        super().__init__(f"{source}: {reason}")
+        self.source = source
+        self.reason = reason
+
+
+@dataclasses.dataclass
+class CameraInfoData:
+    """Intrinsics of one stream: ``k`` 3x3 pixels, image ``width`` x ``height`` pixels."""
+
+    k: np.ndarray
+    width: int
+    height: int
+
+
+@dataclasses.dataclass
+class PipelineStats:
+    """Counts since start, per source: received, rejected; heightmaps produced; last reason."""
+
+    received: collections.Counter = dataclasses.field(default_factory=collections.Counter)
+    rejected: collections.Counter = dataclasses.field(default_factory=collections.Counter)
+    heightmaps: int = 0
+    last_rejection: str = ""
+
+    @property
+    def rejected_total(self) -> int:
+        return sum(self.rejected.values())
+
+
+class HeightmapPipeline:
+    """Validates colour, depth and camera_info, pairs frames by stamp and computes heightmaps.
+
+    ``camera_pose`` 4x4 camera-optical-frame -> base_link; ``workspace`` in base_link (metres);
+    ``resolution_m`` per cell; ``tolerance_ns`` the largest colour/depth stamp gap to pair;
+    ``min_valid_depth_fraction`` the share of pixels with a depth return (finite, > 0) below
+    which a depth frame is refused as blind.
+    """
+
+    def __init__(self, camera_pose: np.ndarray, workspace: Workspace, resolution_m: float,
+                 tolerance_ns: int = 0, capacity: int = 8, min_valid_depth_fraction: float = 0.05):
+        pose = np.asarray(camera_pose, dtype=np.float64)
+        if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
+            raise ValueError(f"camera_pose must be a finite 4x4 transform, got shape {pose.shape}")
+        self.camera_pose = pose
+        self.workspace = workspace
+        self.resolution_m = float(resolution_m)
+        workspace.grid_shape(self.resolution_m)
+        if not 0.0 <= min_valid_depth_fraction <= 1.0:
+            raise ValueError(f"min_valid_depth_fraction must be in [0, 1], got {min_valid_depth_fraction}")
+        self.min_valid_depth_fraction = float(min_valid_depth_fraction)
+        self.pairer = StampPairer(tolerance_ns, capacity)
+        self.color_info: CameraInfoData | None = None
+        self.depth_info: CameraInfoData | None = None
+        self.stats = PipelineStats()
+
+    def reject(self, source: str, reason: str) -> FrameRejected:
+        """Count a refusal (also for messages the node could not even convert) and return it."""
+        self.stats.rejected[source] += 1
+        self.stats.last_rejection = f"{source}: {reason}"
+        _log.debug("rejected %s: %s", source, reason)
+        return FrameRejected(source, reason)
+
+    def reject_unreadable(self, source: str, reason: str) -> FrameRejected:
+        """Count a message that could not be converted at all (received and rejected)."""
+        self.stats.received[source] += 1
+        return self.reject(source, reason)
+
+    def set_camera_info(self, source: str, k: np.ndarray, width: int, height: int) -> None:
+        """Intrinsics for ``source`` 'color_info' or 'depth_info' (aligned depth shares colour's K)."""
+        self.stats.received[source] += 1
+        k = np.asarray(k, dtype=np.float64)
+        if k.shape != (3, 3) or not np.all(np.isfinite(k)) or k[0, 0] <= 0 or k[1, 1] <= 0:
+            raise self.reject(source, f"intrinsics must be a finite 3x3 K with fx, fy > 0, got {k.tolist()}")
+        if width <= 0 or height <= 0:
+            raise self.reject(source, f"camera_info size {width}x{height} is empty")
+        info = CameraInfoData(k, int(width), int(height))
+        if source == "color_info":
+            self.color_info = info
+        else:
+            self.depth_info = info
+
+    def add_color(self, stamp_ns: int, rgb: np.ndarray) -> HeightmapData | None:
+        """HxWx3 uint8 rgb frame; the heightmap it completes with a queued depth frame, if any."""
+        self.stats.received["color"] += 1
+        rgb = np.asarray(rgb)
+        if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+            raise self.reject("color", f"colour must be HxWx3 uint8 rgb, got {rgb.shape} {rgb.dtype}")
+        self._check_size("color", rgb.shape[:2])
+        return self._process(self.pairer.add_color(int(stamp_ns), rgb))
+
+    def add_depth(self, stamp_ns: int, depth_m: np.ndarray) -> HeightmapData | None:
+        """HxW float metres (aligned to colour; 0/NaN = no return); the heightmap it completes."""
+        self.stats.received["depth"] += 1
+        depth_m = np.asarray(depth_m)
+        if depth_m.ndim != 2 or depth_m.dtype.kind != "f":
+            raise self.reject("depth", f"depth must be HxW float metres, got {depth_m.shape} {depth_m.dtype}")
+        self._check_size("depth", depth_m.shape)
+        with np.errstate(invalid="ignore"):
+            valid = np.count_nonzero((depth_m > 0) & (depth_m < np.inf))
+        fraction = valid / depth_m.size
+        if fraction < self.min_valid_depth_fraction:
+            raise self.reject("depth", f"only {100 * fraction:.1f}% of depth pixels have a return (0/NaN elsewhere); "
+                                       f"need {100 * self.min_valid_depth_fraction:.1f}%")
+        return self._process(self.pairer.add_depth(int(stamp_ns), depth_m))
+
+    def _check_size(self, source: str, shape: tuple[int, int]) -> None:
+        if self.color_info is None:
+            raise self.reject(source, "no colour camera_info received yet; cannot project")
+        expected = (self.color_info.height, self.color_info.width)
+        if tuple(shape) != expected:
+            raise self.reject(source, f"{source} is {shape[1]}x{shape[0]} but the colour camera_info says "
+                                      f"{expected[1]}x{expected[0]} (depth must be aligned to colour)")
+        if source == "depth" and self.depth_info is not None and \
+                (self.depth_info.height, self.depth_info.width) != expected:
+            raise self.reject(source, f"aligned depth camera_info is {self.depth_info.width}x{self.depth_info.height}, "
+                                      f"colour's is {expected[1]}x{expected[0]}")
+
+    def _process(self, pair) -> HeightmapData | None:
+        if pair is None:
+            return None
+        try:
+            color_hm, height_hm = compute_heightmap(pair.color, pair.depth, self.color_info.k, self.camera_pose,
+                                                    self.workspace, self.resolution_m)
+        except ValueError as error:
+            # e.g. the camera_info changed size between the two frames of the pair
+            raise self.reject("pair", str(error)) from error
+        self.stats.heightmaps += 1
+        return HeightmapData(color=color_hm, height=height_hm, resolution=self.resolution_m,
+                             workspace=self.workspace, stamp_ns=pair.stamp_ns)

@@ -1,0 +1,173 @@
+"""heightmap_node: aligned RealSense colour + depth -> /vpg/heightmap (vpg_interfaces/Heightmap)
+and viewer images, with bad input refused (throttled warning + /diagnostics), never a crash."""
+from __future__ import annotations
+
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rcl_interfaces.msg import SetParametersResult
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Header
+from vpg_interfaces.msg import Heightmap
+
+from .cell_config import Workspace, pose_to_matrix
+from .frame_pipeline import FrameRejected, HeightmapPipeline, SOURCES
+from .ros_conversions import camera_info_to_k, depth_image_to_m, heightmap_to_msg, image_to_numpy, stamp_to_ns
+
+# The sim cell's values (config/sim_cell.yaml "/**"), so the node runs with no arguments.
+SIM_DEFAULTS = {
+    "workspace": [-0.724, -0.276, -0.224, 0.224, -0.0001, 0.4],
+    "heightmap_resolution": 0.002,
+    "camera_pose": [-0.5, 0.0, 0.7, 1.0, 0.0, 0.0, 0.0],
+}
+NODE_DEFAULTS = {
+    "pairing_tolerance_s": 0.01,
+    "sensor_queue_depth": 10,
+    "min_valid_depth_fraction": 0.05,
+    "warn_throttle_s": 5.0,
+    "diagnostics_period_s": 1.0,
+    "base_frame": "base_link",
+}
+CAMERA = "/camera/camera"
+
+
+class HeightmapNode(Node):
+    def __init__(self):
+        super().__init__("heightmap_node")
+        for name, default in {**SIM_DEFAULTS, **NODE_DEFAULTS}.items():
+            self.declare_parameter(name, default)
+        self.pipeline = self._make_pipeline()
+        self.add_on_set_parameters_callback(self.parameters_callback)
+        self.add_post_set_parameters_callback(self.post_parameters_callback)
+        sensor_qos = QoSProfile(depth=self.get_parameter("sensor_queue_depth").value,
+                                reliability=ReliabilityPolicy.RELIABLE)
+        self.create_subscription(Image, f"{CAMERA}/color/image_raw", self.color_callback, sensor_qos)
+        self.create_subscription(Image, f"{CAMERA}/aligned_depth_to_color/image_raw", self.depth_callback, sensor_qos)
+        self.create_subscription(CameraInfo, f"{CAMERA}/color/camera_info",
+                                 lambda msg: self.camera_info_callback(msg, "color_info"), sensor_qos)
+        self.create_subscription(CameraInfo, f"{CAMERA}/aligned_depth_to_color/camera_info",
+                                 lambda msg: self.camera_info_callback(msg, "depth_info"), sensor_qos)
+        latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.heightmap_pub = self.create_publisher(Heightmap, "/vpg/heightmap", latest)
+        self.color_pub = self.create_publisher(Image, "/vpg/heightmap/color", 5)
+        self.height_pub = self.create_publisher(Image, "/vpg/heightmap/height", 5)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_timer(self.get_parameter("diagnostics_period_s").value, self.diagnostics_callback)
+        self._rejected_at_last_report = 0
+
+    def _make_pipeline(self) -> HeightmapPipeline:
+        value = lambda name: self.get_parameter(name).value  # noqa: E731
+        return HeightmapPipeline(
+            pose_to_matrix(value("camera_pose")), Workspace.from_flat(value("workspace")),
+            value("heightmap_resolution"), tolerance_ns=int(round(value("pairing_tolerance_s") * 1e9)),
+            capacity=max(2, value("sensor_queue_depth")), min_valid_depth_fraction=value("min_valid_depth_fraction"))
+
+    def parameters_callback(self, params: list[Parameter]) -> SetParametersResult:
+        values = {name: self.get_parameter(name).value for name in SIM_DEFAULTS}
+        values.update({p.name: p.value for p in params if p.name in SIM_DEFAULTS})
+        tolerance = next((p.value for p in params if p.name == "pairing_tolerance_s"), 0.0)
+        try:
+            HeightmapPipeline(pose_to_matrix(values["camera_pose"]), Workspace.from_flat(values["workspace"]),
+                              values["heightmap_resolution"], tolerance_ns=int(round(tolerance * 1e9)))
+        except (ValueError, TypeError) as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    def post_parameters_callback(self, params: list[Parameter]) -> None:
+        if not any(p.name in SIM_DEFAULTS or p.name == "pairing_tolerance_s" for p in params):
+            return
+        old = self.pipeline
+        self.pipeline = self._make_pipeline()
+        self.pipeline.stats, self.pipeline.color_info, self.pipeline.depth_info = old.stats, old.color_info, old.depth_info
+
+    def camera_info_callback(self, msg: CameraInfo, source: str) -> None:
+        try:
+            k = camera_info_to_k(msg)
+        except ValueError as error:
+            self._warn(self.pipeline.reject_unreadable(source, str(error)))
+            return
+        self._guarded(source, self.pipeline.set_camera_info, source, k, int(msg.width), int(msg.height))
+
+    def color_callback(self, msg: Image) -> None:
+        try:
+            rgb = image_to_numpy(msg)
+            if msg.encoding not in ("rgb8", "bgr8"):
+                raise ValueError(f"colour encoding {msg.encoding!r} is not rgb8 or bgr8")
+        except ValueError as error:
+            self._warn(self.pipeline.reject_unreadable("color", str(error)))
+            return
+        rgb = rgb[..., ::-1] if msg.encoding == "bgr8" else rgb
+        self._publish(self._guarded("color", self.pipeline.add_color, stamp_to_ns(msg.header.stamp), rgb))
+
+    def depth_callback(self, msg: Image) -> None:
+        try:
+            depth_m = depth_image_to_m(msg)
+        except ValueError as error:
+            self._warn(self.pipeline.reject_unreadable("depth", str(error)))
+            return
+        self._publish(self._guarded("depth", self.pipeline.add_depth, stamp_to_ns(msg.header.stamp), depth_m))
+
+    def _guarded(self, source, function, *args):
+        try:
+            return function(*args)
+        except FrameRejected as rejection:
+            self._warn(rejection)
+        except Exception as error:  # a bug must cost one frame, not the node
+            self.get_logger().error(f"unexpected failure on a {source} message: {error!r}", throttle_duration_sec=5.0)
+            self.pipeline.reject(source, f"internal error {error!r}")
+        return None
+
+    def _warn(self, rejection: FrameRejected) -> None:
+        self.get_logger().warning(f"rejected {rejection}", throttle_duration_sec=self.get_parameter("warn_throttle_s").value)
+
+    def _publish(self, data) -> None:
+        if data is None:
+            return
+        header = Header(frame_id=self.get_parameter("base_frame").value,
+                        stamp=Time(sec=data.stamp_ns // 1_000_000_000, nanosec=data.stamp_ns % 1_000_000_000))
+        msg = heightmap_to_msg(data.color, data.height, data.resolution, data.workspace, header)
+        self.heightmap_pub.publish(msg)
+        self.color_pub.publish(msg.color)
+        self.height_pub.publish(msg.height)
+
+    def diagnostics_callback(self) -> None:
+        stats = self.pipeline.stats
+        status = DiagnosticStatus(name="heightmap_node: camera input", hardware_id="camera")
+        new_rejections = stats.rejected_total - self._rejected_at_last_report
+        self._rejected_at_last_report = stats.rejected_total
+        if self.pipeline.color_info is None:
+            status.level, status.message = DiagnosticStatus.ERROR, "no colour camera_info received yet"
+        elif new_rejections:
+            status.level, status.message = DiagnosticStatus.WARN, f"{new_rejections} rejected; last {stats.last_rejection}"
+        else:
+            status.level, status.message = DiagnosticStatus.OK, f"{stats.heightmaps} heightmaps published"
+        values = {"heightmaps": stats.heightmaps, "rejected_total": stats.rejected_total,
+                  "last_rejection": stats.last_rejection}
+        for source in SOURCES:
+            values[f"received_{source}"] = stats.received[source]
+            values[f"rejected_{source}"] = stats.rejected[source]
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        self.diagnostics_pub.publish(DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()),
+                                                     status=[status]))
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = HeightmapNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
