@@ -22,6 +22,8 @@ UR5_D = (0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823)
 UR5_A = (0.0, -0.425, -0.39225, 0.0, 0.0, 0.0)
 UR5_ALPHA = (math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0)
 TWO_PI = 2.0 * math.pi
+_D, _A = np.array(UR5_D), np.array(UR5_A)
+_CA, _SA = np.cos(UR5_ALPHA), np.sin(UR5_ALPHA)
 
 
 class IKError(ValueError):
@@ -113,9 +115,16 @@ class UR5Kinematics:
     def forward_tool0_batch(self, q: np.ndarray) -> np.ndarray:
         """(N, 4, 4) tool0 poses for joints ``q`` (N, 6), rad."""
         q = np.asarray(q, dtype=float).reshape(-1, 6)
-        t = _dh_batch(q[:, 0], UR5_D[0], UR5_A[0], UR5_ALPHA[0])
+        # All 6 DH transforms of every row built in one go (numpy call overhead dominates here).
+        ct, st = np.cos(q), np.sin(q)
+        links = np.zeros(q.shape + (4, 4))
+        links[..., 0, 0], links[..., 0, 1], links[..., 0, 2], links[..., 0, 3] = ct, -st * _CA, st * _SA, _A * ct
+        links[..., 1, 0], links[..., 1, 1], links[..., 1, 2], links[..., 1, 3] = st, ct * _CA, -ct * _SA, _A * st
+        links[..., 2, 1], links[..., 2, 2], links[..., 2, 3] = _SA, _CA, _D
+        links[..., 3, 3] = 1.0
+        t = links[:, 0]
         for i in range(1, 6):
-            t = t @ _dh_batch(q[:, i], UR5_D[i], UR5_A[i], UR5_ALPHA[i])
+            t = t @ links[:, i]
         return t
 
     def all_solutions_tool0(self, target: np.ndarray) -> np.ndarray:

@@ -306,11 +306,12 @@ def repair(src: str | os.PathLike, dst: str | os.PathLike) -> int:
                     schema_ids[record.id] = writer.register_schema(record.name, record.encoding, record.data)
                 elif isinstance(record, Channel) and record.id not in channel_ids:
                     channels[record.id] = record
-                    channel_ids[record.id] = writer.register_channel(record.topic, record.message_encoding,
-                                                                     record.metadata, schema_ids.get(record.schema_id, 0))
+                    channel_ids[record.id] = writer.register_channel(
+                        topic=record.topic, message_encoding=record.message_encoding,
+                        schema_id=schema_ids.get(record.schema_id, 0), metadata=record.metadata)
                 elif isinstance(record, Message):
-                    writer.add_message(channel_ids[record.channel_id], record.log_time, record.data,
-                                       record.publish_time, record.sequence)
+                    writer.add_message(channel_id=channel_ids[record.channel_id], log_time=record.log_time,
+                                       data=record.data, publish_time=record.publish_time, sequence=record.sequence)
                     count += 1
         except Exception as error:
             LOG.info("%s: stopped at a truncated record (%s)", src, error)

@@ -1,0 +1,137 @@
+"""executor_node: the /vpg/execute action server (push / grasp primitives on the arm), rewards and
+Transitions, an optional autonomous loop (heightmap -> /vpg/select_action -> execute ->
+Transition) and the MCAP recorder. Thin: the work is in vpg_executor.step_runner and the libraries."""
+from __future__ import annotations
+
+import datetime
+import pathlib
+import threading
+
+import rclpy
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rcl_interfaces.msg import SetParametersResult
+from vpg_interfaces.action import ExecutePrimitive
+from vpg_interfaces.msg import Heightmap, Transition
+from vpg_interfaces.srv import SelectAction
+
+from vpg_perception.cell_config import CellConfig, REQUIRED_KEYS, find_config_dir, read_node_parameters
+
+from .config import ExecutorConfig
+from .recorder import McapRecorder
+from .ros_motion import RosTopicBackend, control_msgs_available
+from .ros_recording import DEFAULT_RECORD_TOPICS, TopicRecorder
+from .step_runner import StepRunner
+
+NODE_PARAMETERS = {"autonomous": False, "explore": True, "max_actions": 0, "heightmap_timeout_s": 10.0,
+                   "policy_timeout_s": 60.0, "trajectory_interface": "topic", "record": False, "record_name": "",
+                   "record_dir": "bags", "record_topics": DEFAULT_RECORD_TOPICS}
+
+
+def sim_defaults() -> dict:
+    """Parameter defaults: the sim cell's shared + executor_node sections, then the node's own."""
+    try:
+        params = read_node_parameters(find_config_dir() / "sim_cell.yaml", "executor_node")
+    except FileNotFoundError:
+        params = {}
+    defaults = ExecutorConfig.parameter_defaults()
+    defaults.update({k: v for k, v in params.items() if k != "use_sim_time"})
+    for key, value in NODE_PARAMETERS.items():
+        defaults.setdefault(key, value)
+    return defaults
+
+
+class ExecutorNode(Node):
+    def __init__(self):
+        super().__init__("executor_node")
+        defaults = sim_defaults()
+        missing = [k for k in REQUIRED_KEYS if k not in defaults]
+        if missing:
+            raise RuntimeError(f"no default for {missing}: config/sim_cell.yaml not found (set VPG_CONFIG_DIR)")
+        values = {name: self.declare_parameter(name, value).value for name, value in defaults.items()}
+        self.add_on_set_parameters_callback(self.parameters_callback)
+        self.config = ExecutorConfig.from_parameters(values)
+        self.cell = CellConfig.from_parameters(values, source="executor_node parameters")
+        self.group = ReentrantCallbackGroup()
+        if values["trajectory_interface"] != "topic":
+            ok, why = control_msgs_available()
+            self.get_logger().warning(why if not ok else "action interfaces are not wired yet; using the topics")
+        self.transition_pub = self.create_publisher(Transition, "/vpg/transitions", 10)
+        self.backend = RosTopicBackend(self, self.config, self.group)
+        self.recording = None
+        if values["record"]:
+            name = values["record_name"] or datetime.datetime.now().strftime("run_%Y%m%d_%H%M%S")
+            path = pathlib.Path(values["record_dir"]) / f"{name}.mcap"
+            self.recording = TopicRecorder(self, McapRecorder(path), list(values["record_topics"]), self.group)
+            self.get_logger().info(f"recording to {path}")
+        self.runner = StepRunner(self, self.backend, self.cell, self.config, self.transition_pub, self.recording,
+                                 values["heightmap_timeout_s"])
+        self.create_subscription(Heightmap, "/vpg/heightmap", self.runner.heightmap_callback, 2,
+                                 callback_group=self.group)
+        self.select_client = self.create_client(SelectAction, "/vpg/select_action", callback_group=self.group)
+        self.action_server = ActionServer(self, ExecutePrimitive, "/vpg/execute", self.execute_callback,
+                                          goal_callback=self.goal_callback, cancel_callback=self.cancel_callback,
+                                          callback_group=self.group)
+        self.stop_event = threading.Event()
+        self.loop_thread = None
+        if values["autonomous"]:
+            self.loop_thread = threading.Thread(target=self.runner.autonomous_loop, daemon=True, args=(
+                self.select_client, self.stop_event, values["explore"], values["max_actions"], values["policy_timeout_s"]))
+            self.loop_thread.start()
+        self.get_logger().info(f"executor ready (autonomous={values['autonomous']}, speed x{self.config.speed_scaling})")
+
+    def parameters_callback(self, params) -> SetParametersResult:
+        for param in params:
+            if param.name == "speed_scaling" and not 0.0 < float(param.value) <= 1.0:
+                return SetParametersResult(successful=False, reason="speed_scaling must be in (0, 1]")
+        updates = {p.name: p.value for p in params if hasattr(self.config, p.name)}
+        if updates and hasattr(self, "runner"):
+            try:
+                self.config = ExecutorConfig.from_parameters({**vars(self.config), **updates})
+            except (ValueError, TypeError) as error:
+                return SetParametersResult(successful=False, reason=str(error))
+            self.backend.config = self.runner.config = self.config
+        return SetParametersResult(successful=True)
+
+    def goal_callback(self, goal_request) -> GoalResponse:
+        if self.runner.busy.locked():
+            self.get_logger().warning("rejecting /vpg/execute goal: a primitive is already running")
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    def cancel_callback(self, goal_handle) -> CancelResponse:
+        return CancelResponse.ACCEPT
+
+    def execute_callback(self, goal_handle):
+        return self.runner.execute_goal(goal_handle)
+
+    def shutdown(self) -> None:
+        self.stop_event.set()
+        if self.loop_thread is not None:
+            self.loop_thread.join(timeout=5.0)
+        if self.recording is not None:
+            stats = self.recording.recorder.close()
+            self.get_logger().info(f"bag closed: {dict(stats.written)} written, {stats.total_dropped} dropped")
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = ExecutorNode()
+        executor = MultiThreadedExecutor(num_threads=4)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.shutdown()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,179 @@
+"""MotionBackend over the driver topics (the UR driver's scaled_joint_trajectory_controller and the
+OnRobot finger-width controller), for the executor node. Blocking calls run in an action or loop
+thread while the node's MultiThreadedExecutor keeps the /joint_states callbacks flowing.
+
+Optional adapters for control_msgs actions (FollowJointTrajectory, ParallelGripperCommand) are
+built only where control_msgs is installed; ``control_msgs_available()`` says why not otherwise.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from typing import Callable
+
+import numpy as np
+from builtin_interfaces.msg import Duration
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
+from trajectory_msgs.msg import JointTrajectoryPoint
+
+from .config import ExecutorConfig
+from .motion import Cancelled, MotionError
+from .trajectory import ExecutionWatch, JointTrajectory
+
+TRAJECTORY_TOPIC = "/scaled_joint_trajectory_controller/joint_trajectory"
+GRIPPER_TOPIC = "/onrobot/finger_width_controller/commands"
+JOINT_STATES_TOPIC = "/joint_states"
+GRIPPER_STATES_TOPIC = "/onrobot/joint_states"
+
+
+def control_msgs_available() -> tuple[bool, str]:
+    """(True, "") when control_msgs imports; else (False, what to install)."""
+    try:
+        import control_msgs.action  # noqa: F401
+    except ImportError as error:
+        return False, (f"control_msgs is not installed ({error}); the FollowJointTrajectory / ParallelGripperCommand "
+                       "adapters need it (apt install ros-jazzy-control-msgs on the robot PC); the topic "
+                       "interface is used instead")
+    return True, ""
+
+
+def to_msg(trajectory: JointTrajectory) -> JointTrajectoryMsg:
+    """Library trajectory -> trajectory_msgs/JointTrajectory (header stamp 0 = start on receipt,
+    the first sample dropped because the controller starts from the measured state)."""
+    msg = JointTrajectoryMsg()
+    msg.joint_names = list(trajectory.joint_names)
+    for k in range(1, len(trajectory.times_s)):
+        point = JointTrajectoryPoint()
+        point.positions = trajectory.positions_rad[k].tolist()
+        point.velocities = trajectory.velocities_rad_s[k].tolist()
+        point.accelerations = trajectory.accelerations_rad_s2[k].tolist()
+        t = float(trajectory.times_s[k])
+        point.time_from_start = Duration(sec=int(t), nanosec=int(round((t - int(t)) * 1e9)) % 1_000_000_000)
+        msg.points.append(point)
+    return msg
+
+
+def finger_width(msg: JointState) -> float | None:
+    """Finger opening (m) from an /onrobot/joint_states message: a joint named like ``*width*``,
+    else the sum of two finger joints, else the first position."""
+    if not msg.position:
+        return None
+    for name, value in zip(msg.name, msg.position):
+        if "width" in name:
+            return float(value)
+    if len(msg.position) == 2:
+        return float(msg.position[0] + msg.position[1])
+    return float(msg.position[0])
+
+
+class RosTopicBackend:
+    """Publishes trajectories and gripper widths, watches /joint_states and /onrobot/joint_states.
+
+    ``now_s()`` is the node clock (sim time under use_sim_time); a wall-clock guard of
+    ``wall_timeout_factor`` x the trajectory time (+ 10 s) ends a wait whose clock has stopped.
+    """
+
+    def __init__(self, node, config: ExecutorConfig, callback_group, on_trajectory_msg: Callable | None = None):
+        self.node = node
+        self.config = config
+        self._lock = threading.Lock()
+        self._joints: np.ndarray | None = None
+        self._joints_time_s = 0.0
+        self._width: float | None = None
+        self._width_time = 0.0
+        self.trajectory_pub = node.create_publisher(JointTrajectoryMsg, TRAJECTORY_TOPIC, 10)
+        self.gripper_pub = node.create_publisher(Float64MultiArray, GRIPPER_TOPIC, 10)
+        node.create_subscription(JointState, JOINT_STATES_TOPIC, self.joint_states_callback, 50,
+                                 callback_group=callback_group)
+        node.create_subscription(JointState, GRIPPER_STATES_TOPIC, self.gripper_states_callback, 50,
+                                 callback_group=callback_group)
+
+    def now_s(self) -> float:
+        return self.node.get_clock().now().nanoseconds * 1e-9
+
+    def joint_states_callback(self, msg: JointState) -> None:
+        names = list(msg.name)
+        try:
+            q = np.array([msg.position[names.index(n)] for n in self.config.joint_names])
+        except ValueError:
+            return
+        with self._lock:
+            self._joints, self._joints_time_s = q, self.now_s()
+
+    def gripper_states_callback(self, msg: JointState) -> None:
+        width = finger_width(msg)
+        if width is not None:
+            with self._lock:
+                self._width, self._width_time = width, time.monotonic()
+
+    def has_state(self) -> bool:
+        with self._lock:
+            return self._joints is not None
+
+    def joint_positions(self) -> np.ndarray:
+        with self._lock:
+            if self._joints is None:
+                raise MotionError(f"no {JOINT_STATES_TOPIC} received yet; is the robot driver (or sim_node) running?")
+            return self._joints.copy()
+
+    def _stop(self) -> None:
+        """Replace the running trajectory by one point holding the current joints."""
+        q = self.joint_positions()
+        msg = JointTrajectoryMsg()
+        msg.joint_names = list(self.config.joint_names)
+        msg.points = [JointTrajectoryPoint(positions=q.tolist(), velocities=[0.0] * 6,
+                                           time_from_start=Duration(sec=0, nanosec=50_000_000))]
+        self.trajectory_pub.publish(msg)
+
+    def execute(self, trajectory: JointTrajectory, should_stop: Callable[[], bool]) -> None:
+        self.trajectory_pub.publish(to_msg(trajectory))
+        watch = ExecutionWatch(trajectory, self.now_s(), self.config.goal_tolerance_rad,
+                               self.config.goal_time_tolerance_s)
+        wall_deadline = time.monotonic() + 3.0 * (trajectory.duration_s + self.config.goal_time_tolerance_s) + 10.0
+        while True:
+            if should_stop():
+                self._stop()
+                raise Cancelled(f"cancelled during {trajectory.label}; arm stopped")
+            with self._lock:
+                q = None if self._joints is None else self._joints.copy()
+            status = watch.update(self.now_s(), q)
+            if status.state == "succeeded":
+                return
+            if status.state == "aborted" or time.monotonic() > wall_deadline:
+                self._stop()
+                raise MotionError(status.reason or f"{trajectory.label}: the clock stopped (no /clock?) before the "
+                                                    "motion ended; arm stopped")
+            time.sleep(0.004)
+
+    def command_gripper(self, width_m: float, should_stop: Callable[[], bool]) -> float:
+        self.gripper_pub.publish(Float64MultiArray(data=[float(width_m)]))
+        start = time.monotonic()
+        last, still_since = None, None
+        # Done when the width is at the target or has not changed for 0.15 s (stalled on an object).
+        while time.monotonic() - start < self.config.gripper_timeout_s * 3.0:
+            if should_stop():
+                raise Cancelled("cancelled while the gripper moved")
+            with self._lock:
+                width = self._width
+            if width is not None:
+                if abs(width - width_m) < 1e-3:
+                    return width
+                if last is not None and abs(width - last) < 2e-4:
+                    still_since = still_since or time.monotonic()
+                    if time.monotonic() - still_since > 0.15 and time.monotonic() - start > 0.3:
+                        return width
+                else:
+                    still_since = None
+                last = width
+            time.sleep(0.01)
+        if self._width is None:
+            raise MotionError(f"no {GRIPPER_STATES_TOPIC} received; is the gripper driver running?")
+        return float(self._width)
+
+    def gripper_width(self) -> float:
+        with self._lock:
+            if self._width is None:
+                raise MotionError(f"no {GRIPPER_STATES_TOPIC} received; is the gripper driver running?")
+            return float(self._width)

@@ -1,0 +1,206 @@
+"""One VPG step on the ROS side (used by executor_node): heightmap before, primitive through the
+motion interface, heightmap after (the first whose source stamp is later than the end of the
+motion, arm at home), reward, Transition message; plus the autonomous loop. Not a Node: it is
+handed the node's entities so the node file stays thin."""
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from vpg_interfaces.action import ExecutePrimitive
+from vpg_interfaces.msg import Action, Transition
+from vpg_interfaces.srv import SelectAction
+
+from vpg_perception.cell_config import CellConfig
+from vpg_perception.ros_conversions import msg_to_heightmap, stamp_to_ns
+
+from . import primitives, rewards
+from .config import ExecutorConfig
+from .kinematics import IKError
+from .motion import Arm, Cancelled, MotionError, SafetyError
+from .trajectory import TrajectoryError
+
+FAILURES = (IKError, SafetyError, TrajectoryError, MotionError)
+
+
+@dataclasses.dataclass
+class StepOutcome:
+    """Result of one step: ``success`` False with ``message`` when the primitive was refused or failed."""
+
+    success: bool
+    message: str
+    grasp_success: bool = False
+    gripper_width_m: float = 0.0
+    change_detected: bool = False
+    reward: float = 0.0
+    cancelled: bool = False
+
+
+def _time_msg(ns: int) -> Time:
+    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+class StepRunner:
+    def __init__(self, node, backend, cell: CellConfig, config: ExecutorConfig, transition_pub, recording,
+                 heightmap_timeout_s: float):
+        self.node = node
+        self.backend = backend
+        self.cell = cell
+        self.config = config
+        self.transition_pub = transition_pub
+        self.recording = recording
+        self.heightmap_timeout_s = heightmap_timeout_s
+        self.busy = threading.Lock()
+        self._heightmap_cv = threading.Condition()
+        self._heightmap = None
+        self.log = node.get_logger()
+
+    def heightmap_callback(self, msg) -> None:
+        with self._heightmap_cv:
+            self._heightmap = msg
+            self._heightmap_cv.notify_all()
+
+    def wait_heightmap(self, newer_than_ns: int, timeout_s: float):
+        """The latest heightmap with a source stamp > ``newer_than_ns``, or None after ``timeout_s``."""
+        deadline = time.monotonic() + timeout_s
+        with self._heightmap_cv:
+            while self._heightmap is None or stamp_to_ns(self._heightmap.header.stamp) <= newer_than_ns:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return None
+                self._heightmap_cv.wait(timeout=min(remaining, 0.1))
+            return self._heightmap
+
+    def target_of(self, action: Action, height_m: np.ndarray) -> tuple[float, float, float]:
+        """TCP (x, y) from the action pose (pixel centre when the pose is empty) and the local top z."""
+        p = action.pose.pose.position
+        if abs(p.x) + abs(p.y) < 1e-9:
+            x, y = self.cell.workspace.pixel_to_xy(action.pixel_row, action.pixel_col, self.cell.heightmap_resolution)
+        else:
+            x, y = p.x, p.y
+        radius = max(0, int(round(self.config.local_top_radius_m / self.cell.heightmap_resolution)))
+        top = primitives.local_top(height_m, action.pixel_row, action.pixel_col, radius) + self.cell.workspace.z_min
+        return float(x), float(y), float(top)
+
+    def run_step(self, action: Action, on_phase, should_stop) -> StepOutcome:
+        before_msg = self.wait_heightmap(-1, self.heightmap_timeout_s)
+        if before_msg is None:
+            return StepOutcome(False, f"no /vpg/heightmap within {self.heightmap_timeout_s} s; is heightmap_node running?")
+        before = msg_to_heightmap(before_msg)
+        if self.recording is not None:
+            self.recording.write_action(action)
+        name = primitives.GRASP if action.primitive == Action.GRASP else primitives.PUSH
+        x, y, top = self.target_of(action, before.height)
+        arm = Arm(self.backend, self.cell, self.config, on_phase=on_phase, should_stop=should_stop)
+        try:
+            run = primitives.grasp if name == primitives.GRASP else primitives.push
+            outcome = run(arm, x, y, top, float(action.angle))
+        except Cancelled as error:
+            return StepOutcome(False, str(error), cancelled=True)
+        except FAILURES as error:
+            self.log.warning(f"{name} at ({x:.3f}, {y:.3f}) failed: {error}")
+            self._recover(arm)
+            return StepOutcome(False, f"{name} failed: {error}")
+        end_ns = self.node.get_clock().now().nanoseconds
+        on_phase("observe")
+        after_msg = self.wait_heightmap(max(end_ns, stamp_to_ns(before_msg.header.stamp)), self.heightmap_timeout_s)
+        after = msg_to_heightmap(after_msg).height if after_msg is not None else before.height
+        transition = rewards.make_transition(
+            name, action.pixel_row, action.pixel_col, action.rotation_index, action.angle, outcome.grasp_success,
+            outcome.gripper_width_m, before.height, after, before.stamp_ns * 1e-9,
+            (stamp_to_ns(after_msg.header.stamp) if after_msg is not None else 0) * 1e-9)
+        msg = Transition(action=action, reward=transition.reward, grasp_success=transition.grasp_success,
+                         change_detected=transition.change_detected, gripper_width=transition.gripper_width_m,
+                         heightmap_before_stamp=before_msg.header.stamp,
+                         heightmap_after_stamp=after_msg.header.stamp if after_msg is not None else _time_msg(0))
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        msg.header.frame_id = "base_link"
+        self.transition_pub.publish(msg)
+        note = "" if after_msg is not None else f"; no heightmap after the motion within {self.heightmap_timeout_s} s"
+        self.log.info(f"{name}: reward {transition.reward}, grasp {transition.grasp_success}, "
+                      f"{transition.changed_cells} cells changed{note}")
+        return StepOutcome(True, f"{name} done{note}", transition.grasp_success, transition.gripper_width_m,
+                           transition.change_detected, transition.reward)
+
+    def _recover(self, arm: Arm) -> None:
+        """After a failed motion: lift straight up if low, then go home, so the loop can go on."""
+        try:
+            p = arm.tcp_position()
+            if p[2] < self.cell.table_height + self.config.approach_height_m and self.cell.workspace.contains_xy(
+                    p[0], p[1], self.config.workspace_margin_m):
+                arm.move_line([p[0], p[1], self.cell.table_height + self.config.approach_height_m], "recover_lift")
+            arm.move_home()
+        except (Cancelled, *FAILURES) as error:
+            self.log.error(f"could not bring the arm home after a failure: {error}; check the cell")
+
+    def execute_goal(self, goal_handle):
+        result = ExecutePrimitive.Result()
+        if not self.busy.acquire(blocking=False):
+            result.message = "another primitive is running"
+            goal_handle.abort()
+            return result
+
+        def on_phase(phase: str) -> None:
+            goal_handle.publish_feedback(ExecutePrimitive.Feedback(phase=phase))
+
+        try:
+            outcome = self.run_step(goal_handle.request.action, on_phase, lambda: goal_handle.is_cancel_requested)
+        except Exception as error:  # the server must answer every goal, whatever broke
+            self.log.error(f"primitive crashed: {error!r}")
+            outcome = StepOutcome(False, f"internal error: {error!r}")
+        finally:
+            self.busy.release()
+        result.success, result.message = outcome.success, outcome.message
+        result.grasp_success, result.gripper_width = outcome.grasp_success, outcome.gripper_width_m
+        result.change_detected, result.reward = outcome.change_detected, outcome.reward
+        if outcome.cancelled:
+            goal_handle.canceled()
+        elif outcome.success:
+            on_phase("done")
+            goal_handle.succeed()
+        else:
+            goal_handle.abort()
+        return result
+
+    def autonomous_loop(self, client, stop_event: threading.Event, explore: bool, max_actions: int,
+                        policy_timeout_s: float) -> None:
+        """Heightmap -> /vpg/select_action -> execute -> Transition, until stopped; every failure is
+        logged and the loop goes on."""
+        done = 0
+        while not stop_event.is_set() and (max_actions <= 0 or done < max_actions):
+            try:
+                if not client.wait_for_service(timeout_sec=1.0):
+                    self.log.warning("waiting for /vpg/select_action (policy_node not running?)",
+                                     throttle_duration_sec=10.0)
+                    continue
+                if self.wait_heightmap(-1, 1.0) is None:
+                    self.log.warning("waiting for /vpg/heightmap", throttle_duration_sec=10.0)
+                    continue
+                future = client.call_async(SelectAction.Request(explore=explore))
+                deadline = time.monotonic() + policy_timeout_s
+                while not future.done() and time.monotonic() < deadline and not stop_event.is_set():
+                    time.sleep(0.01)
+                if not future.done():
+                    future.cancel()
+                    self.log.warning(f"/vpg/select_action gave no answer within {policy_timeout_s} s; retrying")
+                    continue
+                answer = future.result()
+                if not answer.success:
+                    self.log.warning(f"policy declined: {answer.message}", throttle_duration_sec=5.0)
+                    stop_event.wait(0.5)
+                    continue
+                with self.busy:
+                    outcome = self.run_step(answer.action, lambda phase: None, stop_event.is_set)
+                done += 1
+                if not outcome.success:
+                    self.log.warning(f"step {done}: {outcome.message}")
+            except Exception as error:  # never let the loop die
+                self.log.error(f"autonomous step failed: {error!r}; going on")
+                stop_event.wait(1.0)
+        self.log.info(f"autonomous loop ended after {done} actions")
+
+
+__all__ = ["StepRunner", "StepOutcome"]
