@@ -29,3 +29,25 @@
     joint_velocity_limit: 3.141593
     # Joint positions where the arm waits out of the camera's view, rad.
     home_joint_positions: [1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]
+
+# The PyBullet cell (vpg_sim_bridge sim_node). Rates are in simulated time.
+sim_node:
+  ros__parameters:
+    # Physics step, seconds.
+    time_step_s: 0.0041666666666666666
+    # Simulated seconds per wall second; 0 = as fast as the CPU allows.
+    real_time_factor: 1.0
+    # /clock, /joint_states + /onrobot/joint_states, camera frames and /sim/scene_state, Hz.
+    clock_rate_hz: 100.0
+    joint_state_rate_hz: 50.0
+    camera_rate_hz: 10.0
+    scene_state_rate_hz: 2.0
+    # Render (about 0.15 s of CPU per frame) even when nobody subscribes to the camera.
+    render_without_subscribers: false
+    # "config": camera_pose above (straight down); "oblique": the original VPG's 45 degree side view
+    # (perception must then be given the same pose: see vpg_sim_bridge.camera.oblique_camera_pose).
+    camera_view: config
+    # Scene at start-up and for /sim/reset with num_objects 0.
+    default_num_objects: 10
+    initial_seed: 0
+    initial_test_case: ""

@@ -1,0 +1,59 @@
+"""SimRunner scheduling and pacing with a fake cell and a fake clock (no physics)."""
+import pytest
+
+from vpg_sim_bridge.sim_runner import RunnerSettings, SimRunner
+
+
+class FakeCell:
+    time_step_s = 0.01
+
+    def __init__(self):
+        self.steps = 0
+
+    @property
+    def sim_time_s(self):
+        return self.steps * self.time_step_s
+
+    def step(self, n=1):
+        self.steps += n
+
+
+class FakeClock:
+    def __init__(self):
+        self.now = 0.0
+        self.slept = 0.0
+
+    def monotonic(self):
+        return self.now
+
+    def sleep(self, seconds):
+        self.slept += seconds
+        self.now += seconds
+
+
+def test_outputs_are_due_at_their_sim_time_rates():
+    cell, clock = FakeCell(), FakeClock()
+    runner = SimRunner(cell, RunnerSettings(real_time_factor=0.0, clock_rate_hz=100, joint_state_rate_hz=50,
+                                            camera_rate_hz=10, scene_state_rate_hz=2), clock.monotonic, clock.sleep)
+    counts = {"clock": 0, "joint_states": 0, "camera": 0, "scene_state": 0}
+    for _ in range(100):  # one simulated second
+        due = runner.tick()
+        runner.pace()
+        for name in counts:
+            counts[name] += getattr(due, name)
+    assert counts == {"clock": 100, "joint_states": 50, "camera": 10, "scene_state": 2}
+    assert clock.slept == 0.0
+
+
+def test_pacing_holds_the_real_time_factor():
+    cell, clock = FakeCell(), FakeClock()
+    runner = SimRunner(cell, RunnerSettings(real_time_factor=2.0), clock.monotonic, clock.sleep)
+    for _ in range(100):
+        runner.tick()
+        runner.pace()
+    assert clock.now == pytest.approx(0.5)  # 1 s simulated at twice real time
+
+
+def test_negative_real_time_factor_is_refused():
+    with pytest.raises(ValueError, match="real_time_factor"):
+        RunnerSettings(real_time_factor=-1.0)
