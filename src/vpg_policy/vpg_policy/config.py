@@ -1,0 +1,101 @@
+"""The policy's single source of configuration (CleanRL style: one dataclass, a docstring per field).
+
+``policy_node`` fills it from its ROS parameters (``config/policy.yaml``); the library, the bench
+and the tests build it directly. Defaults are the paper's wherever the paper gives one.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Mapping
+
+NETWORKS = ("fast", "densenet")
+METHODS = ("vpg", "reactive", "grasping_only")
+
+
+@dataclasses.dataclass
+class PolicyConfig:
+    network: str = "fast"
+    """``fast``: the small CPU FCN (default); ``densenet``: the paper's DenseNet-121 trunks at 640x640."""
+    method: str = "vpg"
+    """``vpg``: push + grasp Q-learning; ``reactive``: push/grasp FCNs supervised on change/success;
+    ``grasping_only``: one grasp FCN supervised on grasp success (the paper's baselines)."""
+    num_rotations: int = 16
+    """Rotated Q maps per primitive; rotation i has angle i * 2 pi / num_rotations (rad)."""
+    discount: float = 0.5
+    """Future discount gamma of the Q-learning target r + gamma * max Q(s')."""
+    learning_rate: float = 1e-3
+    """SGD learning rate. The paper's 1e-4 suits its ImageNet-pretrained DenseNet; the from-scratch
+    ``fast`` net learned nothing in 200 steps at 1e-4 and was solid at 1e-3 (1e-2 unstable), see
+    docs/benchmarks.md; set 1e-4 for ``densenet``."""
+    momentum: float = 0.9
+    """SGD momentum (the paper's)."""
+    weight_decay: float = 2e-5
+    """SGD weight decay (the paper's)."""
+    explore_start: float = 0.5
+    """Probability of a random primitive at iteration 0 (training exploration)."""
+    explore_end: float = 0.1
+    """Floor of the exploration probability."""
+    explore_decay: float = 0.9998
+    """Per-iteration factor: epsilon = max(explore_start * explore_decay**iteration, explore_end)."""
+    use_object_mask: bool = False
+    """Act only on cells at or near objects (height above ``mask_height_m``, dilated)."""
+    mask_height_m: float = 0.01
+    """Height above the table (m) that counts as an object for the mask."""
+    mask_dilation_m: float = 0.02
+    """Dilation of the object mask (m), so pushes may start just beside an object."""
+    replay_capacity: int = 4000
+    """Transitions kept for prioritised replay (oldest dropped first)."""
+    replay_power: float = 2.0
+    """Exponent of the power-law draw over surprise ranks (the paper's 2)."""
+    huber_delta: float = 1.0
+    """Huber (smooth L1) loss threshold."""
+    seed: int = 1234
+    """Seed of weights, exploration and replay draws."""
+    device: str = "auto"
+    """``cpu``, ``cuda`` or ``auto`` (CUDA when present, never required)."""
+    num_threads: int = 2
+    """torch intra-op threads on CPU (the target machine has 2 cores)."""
+
+    def __post_init__(self) -> None:
+        # The `vpg` command spells the baseline with a hyphen.
+        self.method = self.method.replace("-", "_")
+        if self.network not in NETWORKS:
+            raise ValueError(f"network must be one of {NETWORKS}, got {self.network!r}")
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
+        if self.num_rotations < 2 or self.num_rotations % 2:
+            raise ValueError(f"num_rotations must be even and >= 2 (grasps use the opposite rotation), "
+                             f"got {self.num_rotations}")
+        if not 0.0 <= self.discount < 1.0:
+            raise ValueError(f"discount must be in [0, 1), got {self.discount}")
+        if not 0.0 <= self.explore_end <= self.explore_start <= 1.0:
+            raise ValueError("exploration needs 0 <= explore_end <= explore_start <= 1")
+        if self.learning_rate <= 0:
+            raise ValueError(f"learning_rate must be positive, got {self.learning_rate}")
+        if self.replay_capacity < 1:
+            raise ValueError(f"replay_capacity must be >= 1, got {self.replay_capacity}")
+
+    @property
+    def primitives(self) -> tuple[int, ...]:
+        """Primitives this method has networks for (PUSH=0, GRASP=1)."""
+        return (1,) if self.method == "grasping_only" else (0, 1)
+
+    def explore_probability(self, iteration: int) -> float:
+        return max(self.explore_start * self.explore_decay ** max(iteration, 0), self.explore_end)
+
+    def architecture(self) -> str:
+        """What a checkpoint must match to be loadable into this configuration."""
+        return f"{self.network}/{self.method}/r{self.num_rotations}"
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any]) -> "PolicyConfig":
+        """From a flat mapping (e.g. ROS parameters); unknown keys are ignored, types coerced."""
+        kwargs = {}
+        for field in dataclasses.fields(cls):
+            if field.name in values:
+                default = field.default
+                kwargs[field.name] = type(default)(values[field.name])
+        return cls(**kwargs)
+
+    def as_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
