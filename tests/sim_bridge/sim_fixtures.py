@@ -1,9 +1,6 @@
-import pathlib
-import sys
-
+"""Fixtures of the sim-bridge tests (a module, not a conftest.py, so ``from conftest import`` in the
+graph tests still finds the shared tests/conftest.py); import them into each test module."""
 import pytest
-
-sys.path.insert(0, str(pathlib.Path(__file__).parent))
 
 
 @pytest.fixture

@@ -7,6 +7,7 @@ import pytest
 from motion import SEED_Q, dh_forward, move_tcp, tool_down_rotation
 from vpg_sim_bridge.cell import TrajectoryRejected
 from vpg_sim_bridge.ground_truth import quaternion_to_matrix
+from sim_fixtures import cell, lone_cube_case  # noqa: F401 (fixtures)
 
 
 def test_tool_frames_follow_the_published_ur5_kinematics(cell):
