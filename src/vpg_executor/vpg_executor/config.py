@@ -63,6 +63,8 @@ class ExecutorConfig:
     workspace_margin_m: float = 0.02
     # Lowest TCP height above the table for any trajectory sample (except when descending on purpose).
     min_tcp_height_m: float = 0.005
+    # IK solutions with the elbow or a wrist joint lower than this above the table are not used.
+    min_link_height_m: float = 0.06
     # Height above the target at which approaches and lifts start / end.
     approach_height_m: float = 0.15
     # Grasp: descend this far below the local top, but never below table + grasp_min_height_m.

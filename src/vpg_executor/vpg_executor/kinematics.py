@@ -98,6 +98,12 @@ class UR5Kinematics:
 
     tool_length_m: float = 0.215
     position_limits_rad: tuple[float, ...] = (TWO_PI, TWO_PI, math.pi, TWO_PI, TWO_PI, TWO_PI)
+    # When set, solutions that put the elbow or a wrist frame below this z (m) are discarded:
+    # nearest-joints alone can pick an elbow-down arm that drives its upper arm into the table.
+    min_link_z_m: float | None = None
+    # Keep only elbow-up solutions (elbow above the shoulder), the posture for reaching down onto a
+    # table; near-joints choice alone can flip to elbow-down, whose line motions hit singularities.
+    elbow_up: bool = False
 
     def forward_tool0(self, q: Sequence[float]) -> np.ndarray:
         """4x4 pose of tool0 in base_link for joints ``q`` (6, rad)."""
@@ -114,6 +120,10 @@ class UR5Kinematics:
 
     def forward_tool0_batch(self, q: np.ndarray) -> np.ndarray:
         """(N, 4, 4) tool0 poses for joints ``q`` (N, 6), rad."""
+        return self.frames_batch(q)[:, 5]
+
+    def frames_batch(self, q: np.ndarray) -> np.ndarray:
+        """(N, 6, 4, 4) poses of DH frames 1..6 (frame 6 = tool0) for joints ``q`` (N, 6)."""
         q = np.asarray(q, dtype=float).reshape(-1, 6)
         # All 6 DH transforms of every row built in one go (numpy call overhead dominates here).
         ct, st = np.cos(q), np.sin(q)
@@ -122,10 +132,11 @@ class UR5Kinematics:
         links[..., 1, 0], links[..., 1, 1], links[..., 1, 2], links[..., 1, 3] = st, ct * _CA, -ct * _SA, _A * st
         links[..., 2, 1], links[..., 2, 2], links[..., 2, 3] = _SA, _CA, _D
         links[..., 3, 3] = 1.0
-        t = links[:, 0]
+        frames = np.empty_like(links)
+        frames[:, 0] = links[:, 0]
         for i in range(1, 6):
-            t = t @ links[:, i]
-        return t
+            frames[:, i] = frames[:, i - 1] @ links[:, i]
+        return frames
 
     def all_solutions_tool0(self, target: np.ndarray) -> np.ndarray:
         """Every analytic solution (K <= 8, 6) in (-pi, pi] for a tool0 pose (4x4); raises IKError
@@ -201,14 +212,22 @@ class UR5Kinematics:
         reference = np.asarray(current_q, dtype=float)
         raw = self.all_solutions_tool0(target)
         wrapped, inside = self._wrap_near(raw, reference)
-        check = self.forward_tool0_batch(wrapped)
+        frames = self.frames_batch(wrapped)
+        check = frames[:, 5]
         exact = (np.abs(check[:, :3, 3] - target[:3, 3]).max(axis=1) <= 1e-6) & \
                 (np.abs(check[:, :3, :3] - target[:3, :3]).reshape(-1, 9).max(axis=1) <= 1e-6)
-        usable = inside & exact
+        clear = np.ones(len(raw), dtype=bool)
+        if self.min_link_z_m is not None:
+            # Frames 2..5: elbow, wrist 1, wrist 2, wrist 3 origins.
+            clear = frames[:, 1:5, 2, 3].min(axis=1) >= self.min_link_z_m
+        if self.elbow_up:
+            clear &= frames[:, 1, 2, 3] > frames[:, 0, 2, 3]
+        usable = inside & exact & clear
         if not usable.any():
             raise IKError(f"TCP target {np.round(position, 4).tolist()}: {len(raw)} IK solutions, "
                           f"{int((~inside).sum())} outside the joint limits, {int((~exact).sum())} not verified "
-                          "by FK; choose another pose")
+                          f"by FK, {int((~clear).sum())} elbow-down or with a link below z={self.min_link_z_m}; "
+                          "choose another pose")
         candidates = wrapped[usable]
         delta = np.abs(candidates - reference)
         cost = delta.max(axis=1) + 1e-3 * delta.sum(axis=1)

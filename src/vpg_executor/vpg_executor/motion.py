@@ -77,7 +77,8 @@ class Arm:
         self.backend = backend
         self.cell = cell
         self.config = config
-        self.kinematics = UR5Kinematics(cell.tool_length, tuple(config.joint_position_limits))
+        self.kinematics = UR5Kinematics(cell.tool_length, tuple(config.joint_position_limits),
+                                        cell.table_height + config.min_link_height_m, elbow_up=True)
         self.on_phase = on_phase or (lambda name: None)
         self.should_stop = should_stop or (lambda: False)
         self.on_trajectory = on_trajectory or (lambda trajectory: None)
