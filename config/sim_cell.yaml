@@ -51,3 +51,19 @@ sim_node:
     default_num_objects: 10
     initial_seed: 0
     initial_test_case: ""
+
+# heightmap_node (vpg_perception): RGB-D -> /vpg/heightmap. Camera pose, workspace and resolution
+# come from the "/**" section above.
+heightmap_node:
+  ros__parameters:
+    # Largest colour/depth stamp gap that still pairs, s (the sim stamps both alike; RealSense
+    # aligned depth carries the colour frame's stamp). 0 = exact stamps only.
+    pairing_tolerance_s: 0.01
+    # Reliable sensor subscriptions keep this many messages per topic (and as many unpaired frames).
+    sensor_queue_depth: 10
+    # A depth frame with returns (finite, > 0) on fewer pixels than this share is refused as blind.
+    min_valid_depth_fraction: 0.05
+    # At most one warning per this many seconds for rejected input; /diagnostics every period, s.
+    warn_throttle_s: 5.0
+    diagnostics_period_s: 1.0
+    base_frame: base_link
