@@ -18,3 +18,45 @@
     joint_position_limits: [6.283185, 6.283185, 3.141593, 6.283185, 6.283185, 6.283185]
     joint_velocity_limit: 3.141593
     home_joint_positions: [1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]
+
+# The executor on the real UR5 + RG2: the same names as in sim_cell.yaml, gentler motion.
+executor_node:
+  ros__parameters:
+    # UR5: 180 deg/s joint speed (joint_velocity_limit above); a conservative acceleration and jerk,
+    # and half speed until the cell is proven.
+    joint_acceleration_limit: 2.0
+    joint_jerk_limit: 20.0
+    speed_scaling: 0.5
+    linear_speed_m_s: 0.1
+    linear_acceleration_m_s2: 0.5
+    workspace_margin_m: 0.02
+    max_tcp_height_m: 0.4
+    min_tcp_height_m: 0.005
+    min_link_height_m: 0.06
+    approach_height_m: 0.15
+    grasp_depth_m: 0.04
+    grasp_min_height_m: 0.02
+    push_height_m: 0.01
+    push_min_height_m: 0.01
+    push_length_m: 0.1
+    local_top_radius_m: 0.01
+    # OnRobot RG2: 0..0.110 m stroke.
+    gripper_open_width_m: 0.1
+    gripper_closed_width_m: 0.0
+    grasp_success_min_width_m: 0.008
+    gripper_timeout_s: 3.0
+    goal_tolerance_rad: 0.01
+    goal_time_tolerance_s: 2.0
+    autonomous: false
+    explore: true
+    max_actions: 0
+    heightmap_timeout_s: 10.0
+    policy_timeout_s: 60.0
+    trajectory_interface: topic
+    record: false
+    record_name: ""
+    record_dir: bags
+    record_topics: [/camera/camera/color/image_raw, /camera/camera/aligned_depth_to_color/image_raw,
+                    /camera/camera/color/camera_info, /vpg/heightmap, /joint_states, /onrobot/joint_states,
+                    /scaled_joint_trajectory_controller/joint_trajectory,
+                    /onrobot/finger_width_controller/commands, /vpg/transitions, /vpg/executed_action]

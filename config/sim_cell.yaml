@@ -52,6 +52,57 @@ sim_node:
     initial_seed: 0
     initial_test_case: ""
 
+# The executor (vpg_executor executor_node): UR5 motion limits, primitive geometry, recording.
+executor_node:
+  ros__parameters:
+    # UR5 joint speed limit 180 deg/s (joint_velocity_limit above); acceleration and jerk are
+    # conservative choices (rad/s^2, rad/s^3); speed_scaling (0, 1] scales all of them.
+    joint_acceleration_limit: 4.0
+    joint_jerk_limit: 40.0
+    speed_scaling: 1.0
+    # Straight-line tool motions (grasp descent, push stroke): m/s, m/s^2.
+    linear_speed_m_s: 0.2
+    linear_acceleration_m_s2: 1.0
+    # Commanded TCP positions: inside the workspace x/y + margin, at most max_tcp_height_m above the
+    # table, never below table + min_tcp_height_m; IK keeps the elbow and wrist min_link_height_m up.
+    workspace_margin_m: 0.02
+    max_tcp_height_m: 0.4
+    min_tcp_height_m: 0.005
+    min_link_height_m: 0.06
+    # Primitives (metres): approach/lift height, grasp 4 cm below the local top but >= table + 2 cm,
+    # push 1 cm above the local top (>= table + 1 cm) for 10 cm.
+    approach_height_m: 0.15
+    grasp_depth_m: 0.04
+    grasp_min_height_m: 0.02
+    push_height_m: 0.01
+    push_min_height_m: 0.01
+    push_length_m: 0.1
+    local_top_radius_m: 0.01
+    # RG2 widths (m): open, closed, and the width above which a closed grasp holds something.
+    gripper_open_width_m: 0.1
+    gripper_closed_width_m: 0.0
+    grasp_success_min_width_m: 0.008
+    gripper_timeout_s: 2.0
+    # Execution watch on /joint_states: final joint tolerance (rad) and time past the end (s).
+    goal_tolerance_rad: 0.02
+    goal_time_tolerance_s: 2.0
+    # Autonomous loop: heightmap -> /vpg/select_action -> execute -> Transition (0 = no limit).
+    autonomous: false
+    explore: true
+    max_actions: 0
+    heightmap_timeout_s: 10.0
+    policy_timeout_s: 60.0
+    # "topic" (default) or "follow_joint_trajectory" (needs control_msgs, not installed here).
+    trajectory_interface: topic
+    # Record the run to <record_dir>/<record_name>.mcap (name empty = run_<date>_<time>).
+    record: false
+    record_name: ""
+    record_dir: bags
+    record_topics: [/camera/camera/color/image_raw, /camera/camera/aligned_depth_to_color/image_raw,
+                    /camera/camera/color/camera_info, /vpg/heightmap, /joint_states, /onrobot/joint_states,
+                    /scaled_joint_trajectory_controller/joint_trajectory,
+                    /onrobot/finger_width_controller/commands, /vpg/transitions, /vpg/executed_action]
+
 # heightmap_node (vpg_perception): RGB-D -> /vpg/heightmap. Camera pose, workspace and resolution
 # come from the "/**" section above.
 heightmap_node:

@@ -61,6 +61,8 @@ class ExecutorConfig:
     home_joint_positions: tuple[float, ...] = (1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0)
     # Commanded tool positions must lie within the workspace grown by this margin.
     workspace_margin_m: float = 0.02
+    # ... and at most this high above the table (the heightmap's z range can be shallower).
+    max_tcp_height_m: float = 0.4
     # Lowest TCP height above the table for any trajectory sample (except when descending on purpose).
     min_tcp_height_m: float = 0.005
     # IK solutions with the elbow or a wrist joint lower than this above the table are not used.

@@ -94,10 +94,10 @@ class Arm:
         if p[2] < floor - 1e-9:
             raise SafetyError(f"TCP target z={p[2]:.4f} m is below the table's safe height {floor:.4f} m; refused")
         if not allow_outside_workspace:
-            inside = (ws.contains_xy(p[0], p[1], margin) and p[2] <= ws.z_max + margin)
-            if not inside:
-                raise SafetyError(f"TCP target {p.round(4).tolist()} lies outside the workspace "
-                                  f"{ws.as_flat()} (+{margin} m margin); refused")
+            ceiling = self.cell.table_height + self.config.max_tcp_height_m
+            if not ws.contains_xy(p[0], p[1], margin) or p[2] > ceiling + 1e-9:
+                raise SafetyError(f"TCP target {p.round(4).tolist()} lies outside the workspace x/y "
+                                  f"{ws.as_flat()[:4]} (+{margin} m margin) or above z={ceiling:.3f} m; refused")
         return p
 
     def check_trajectory(self, trajectory: JointTrajectory) -> None:

@@ -7,6 +7,7 @@ built only where control_msgs is installed; ``control_msgs_available()`` says wh
 """
 from __future__ import annotations
 
+import collections
 import threading
 import time
 from typing import Callable
@@ -82,7 +83,8 @@ class RosTopicBackend:
         self._joints: np.ndarray | None = None
         self._joints_time_s = 0.0
         self._width: float | None = None
-        self._width_time = 0.0
+        # (header stamp s, width m) since the last gripper command, bounded.
+        self._width_history: collections.deque = collections.deque(maxlen=500)
         self.trajectory_pub = node.create_publisher(JointTrajectoryMsg, TRAJECTORY_TOPIC, 10)
         self.gripper_pub = node.create_publisher(Float64MultiArray, GRIPPER_TOPIC, 10)
         node.create_subscription(JointState, JOINT_STATES_TOPIC, self.joint_states_callback, 50,
@@ -105,8 +107,10 @@ class RosTopicBackend:
     def gripper_states_callback(self, msg: JointState) -> None:
         width = finger_width(msg)
         if width is not None:
+            stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
             with self._lock:
-                self._width, self._width_time = width, time.monotonic()
+                self._width = width
+                self._width_history.append((stamp, width))
 
     def has_state(self) -> bool:
         with self._lock:
@@ -148,25 +152,26 @@ class RosTopicBackend:
             time.sleep(0.004)
 
     def command_gripper(self, width_m: float, should_stop: Callable[[], bool]) -> float:
+        """Publish the width, then wait (in the gripper's own state stamps, so a slow simulator is
+        no problem) until the width is at the target or has stalled on an object for 0.15 s."""
+        with self._lock:
+            self._width_history.clear()
         self.gripper_pub.publish(Float64MultiArray(data=[float(width_m)]))
-        start = time.monotonic()
-        last, still_since = None, None
-        # Done when the width is at the target or has not changed for 0.15 s (stalled on an object).
-        while time.monotonic() - start < self.config.gripper_timeout_s * 3.0:
+        wall_deadline = time.monotonic() + self.config.gripper_timeout_s * 3.0 + 5.0
+        while time.monotonic() < wall_deadline:
             if should_stop():
                 raise Cancelled("cancelled while the gripper moved")
             with self._lock:
-                width = self._width
-            if width is not None:
-                if abs(width - width_m) < 1e-3:
-                    return width
-                if last is not None and abs(width - last) < 2e-4:
-                    still_since = still_since or time.monotonic()
-                    if time.monotonic() - still_since > 0.15 and time.monotonic() - start > 0.3:
-                        return width
-                else:
-                    still_since = None
-                last = width
+                history = list(self._width_history)
+            if history:
+                first_stamp, latest_stamp, latest = history[0][0], history[-1][0], history[-1][1]
+                if abs(latest - width_m) < 1e-3:
+                    return latest
+                recent = [w for t, w in history if t >= latest_stamp - 0.15]
+                if latest_stamp - first_stamp >= 0.3 and max(recent) - min(recent) < 5e-4:
+                    return latest
+                if latest_stamp - first_stamp >= self.config.gripper_timeout_s:
+                    return latest
             time.sleep(0.01)
         if self._width is None:
             raise MotionError(f"no {GRIPPER_STATES_TOPIC} received; is the gripper driver running?")
