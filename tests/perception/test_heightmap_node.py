@@ -16,7 +16,7 @@ from vpg_interfaces.msg import Heightmap  # noqa: E402
 from conftest import spin_until  # noqa: E402
 from vpg_perception.cell_config import load_cell_config, read_node_parameters, find_config_dir  # noqa: E402
 from vpg_perception.heightmap import compute_heightmap  # noqa: E402
-from vpg_perception.heightmap_node import SIM_DEFAULTS  # noqa: E402
+from vpg_perception.heightmap_node import NODE_DEFAULTS, SIM_DEFAULTS  # noqa: E402
 from vpg_perception.ros_conversions import msg_to_heightmap, numpy_to_image  # noqa: E402
 from vpg_perception.synthetic_scene import random_boxes, render  # noqa: E402
 
@@ -28,9 +28,9 @@ TOPICS = {"color": f"{CAMERA}/color/image_raw", "depth": f"{CAMERA}/aligned_dept
 
 
 def test_node_defaults_are_the_sim_cell_values():
-    shared = read_node_parameters(find_config_dir() / "sim_cell.yaml")
-    for name, value in SIM_DEFAULTS.items():
-        assert shared[name] == value, name
+    params = read_node_parameters(find_config_dir() / "sim_cell.yaml", "heightmap_node")
+    for name, value in {**SIM_DEFAULTS, **NODE_DEFAULTS}.items():
+        assert params[name] == value, name
 
 
 class CameraFeed:
@@ -93,15 +93,21 @@ class CameraFeed:
         return self.heightmaps[-1]
 
 
-def start_node(node_processes, *params):
-    args = ["--ros-args", "-p", "diagnostics_period_s:=0.05", "-p", "warn_throttle_s:=2.0"]
+def start_node(node_processes, *params, params_file=None):
+    args = ["--ros-args"] + (["--params-file", str(params_file)] if params_file else [])
+    args += ["-p", "diagnostics_period_s:=0.05", "-p", "warn_throttle_s:=2.0"]
     for param in params:
         args += ["-p", param]
     return node_processes.start(node_processes.executable("heightmap_node"), *args)
 
 
-def test_good_frame_gives_the_library_heightmap(node_processes, rclpy_node):
-    proc = start_node(node_processes)
+@pytest.mark.parametrize("with_params_file", [False, True])
+def test_good_frame_gives_the_library_heightmap(node_processes, rclpy_node, with_params_file):
+    # With the graph's parameter file (sim time switched off: no /clock here) or bare defaults.
+    if with_params_file:
+        proc = start_node(node_processes, "use_sim_time:=false", params_file=find_config_dir() / "sim_cell.yaml")
+    else:
+        proc = start_node(node_processes)
     feed = CameraFeed(rclpy_node)
     assert feed.wait_for_node(), "heightmap_node did not come up"
     rng = np.random.default_rng(7)
