@@ -30,6 +30,8 @@ __all__ = ["compute_heightmap", "HeightmapProjector", "HeightmapData", "depth_mm
 # 16UC1 depth (RealSense, our sim) is millimetres; 0 means "no return".
 DEPTH_MM_TO_M = np.float32(0.001)
 _RGB = np.dtype("V3")
+# Rows of the image crop processed at a time (a band's temporaries, ~100 x 640 doubles, fit in L2).
+_BAND_ROWS = 96
 
 
 def depth_mm_to_m(depth_mm: np.ndarray) -> np.ndarray:
@@ -142,7 +144,16 @@ class HeightmapProjector:
             hi = np.minimum(hi, np.where(a > 0, d_high, np.where(a < 0, d_low, np.where(inside_at_any_depth, np.inf, 0))))
         self._lo = (lo * (1 - 1e-5) - 1e-9).astype(np.float32)
         self._hi = (hi * (1 + 1e-5) + 1e-9).astype(np.float32)
+        # Every depth that passes the pre-filter is then > 0, so that test can be skipped.
         self._lo_positive = bool(np.all(self._lo > 0))
+        n_pixels = height * width
+        self._keep = np.empty(n_pixels, dtype=bool)
+        self._cell = np.empty(n_pixels, dtype=np.intp)
+        self._z = np.empty(n_pixels)
+        n_band = _BAND_ROWS * width
+        self._band_depth, self._band_col, self._band_row = (np.empty(n_band) for _ in range(3))
+        self._band_test = np.empty(n_band, dtype=bool)
+        self._band_int = np.empty(n_band, dtype=np.intp)
 
     def matches(self, intrinsics: Any, camera_pose: Any, workspace: Any, resolution: float,
                 image_shape: tuple[int, int]) -> bool:
@@ -150,6 +161,57 @@ class HeightmapProjector:
                 and np.array_equal(np.asarray(intrinsics, dtype=np.float64), self.intrinsics)
                 and np.array_equal(np.asarray(camera_pose, dtype=np.float64), self.camera_pose)
                 and np.array_equal(workspace_limits(workspace), self.workspace))
+
+    def _crop_points(self, depth_m: np.ndarray, candidate: np.ndarray, crop: tuple[slice, slice],
+                     crop_shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Flat (keep mask, cell index, height z) of every crop pixel, exact float64 tests.
+
+        Works through the crop in bands of rows into preallocated buffers: the temporaries of a
+        band stay in cache and no frame pays for fresh page faults, which together about halve
+        this stage's time against whole-array NumPy expressions.
+        """
+        rows_c, width_c = crop_shape
+        n = rows_c * width_c
+        keep = self._keep[:n].reshape(crop_shape)
+        cell = self._cell[:n].reshape(crop_shape)
+        z = self._z[:n].reshape(crop_shape)
+        cols = self.shape[1]
+        r0, columns = crop[0].start, crop[1]
+        z_max = self.workspace[2, 1]
+        with np.errstate(invalid="ignore", over="ignore"):
+            for start in range(0, rows_c, _BAND_ROWS):
+                stop = min(rows_c, start + _BAND_ROWS)
+                band = (slice(r0 + start, r0 + stop), columns)
+                m = (stop - start) * width_c
+                depth = self._band_depth[:m].reshape(stop - start, width_c)
+                colf = self._band_col[:m].reshape(depth.shape)
+                rowf = self._band_row[:m].reshape(depth.shape)
+                test = self._band_test[:m].reshape(depth.shape)
+                col_int = self._band_int[:m].reshape(depth.shape)
+                np.copyto(depth, depth_m[band])
+                np.multiply(depth, self._col_a[band], out=colf)
+                colf += self._col_b
+                np.multiply(depth, self._row_a[band], out=rowf)
+                rowf += self._row_b
+                band_z = z[start:stop]
+                np.multiply(depth, self._z_a[band], out=band_z)
+                band_z += self._z_b
+                band_keep = keep[start:stop]
+                np.copyto(band_keep, candidate[band])
+                if not self._lo_positive:
+                    band_keep &= np.greater(depth, 0, out=test)
+                band_keep &= np.greater_equal(colf, 0, out=test)
+                band_keep &= np.less(colf, self._col_limit, out=test)
+                band_keep &= np.greater_equal(rowf, 0, out=test)
+                band_keep &= np.less(rowf, self._row_limit, out=test)
+                band_keep &= np.less(band_z, z_max, out=test)
+                # Truncation is floor where colf, rowf >= 0, the only cells kept.
+                band_cell = cell[start:stop]
+                np.copyto(band_cell, rowf, casting="unsafe")
+                band_cell *= cols
+                np.copyto(col_int, colf, casting="unsafe")
+                band_cell += col_int
+        return keep.reshape(-1), cell.reshape(-1), z.reshape(-1)
 
     def project(self, color: np.ndarray, depth_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``color`` HxWx3 uint8, ``depth_m`` HxW metres (0 / NaN / inf / negative = no return) ->
@@ -175,28 +237,11 @@ class HeightmapProjector:
             return np.zeros((rows, cols, 3), dtype=np.uint8), np.zeros((rows, cols), dtype=np.float32)
         col_any = np.flatnonzero(candidate.any(axis=0))
         crop = (slice(row_any[0], row_any[-1] + 1), slice(col_any[0], col_any[-1] + 1))
-        depth = depth_m[crop].astype(np.float64)
-        keep = candidate[crop]
-        with np.errstate(invalid="ignore", over="ignore"):
-            colf = np.multiply(depth, self._col_a[crop])
-            colf += self._col_b
-            rowf = np.multiply(depth, self._row_a[crop])
-            rowf += self._row_b
-            z = np.multiply(depth, self._z_a[crop])
-            z += self._z_b
-            keep &= depth > 0
-            keep &= colf >= 0
-            keep &= colf < self._col_limit
-            keep &= rowf >= 0
-            keep &= rowf < self._row_limit
-            keep &= z < self.workspace[2, 1]
-            # Truncation is floor where colf, rowf >= 0, the only cells kept.
-            cell = rowf.astype(np.intp)
-            cell *= cols
-            cell += colf.astype(np.intp)
+        crop_shape = (crop[0].stop - crop[0].start, crop[1].stop - crop[1].start)
+        keep, cell, z = self._crop_points(depth_m, candidate, crop, crop_shape)
         sel = np.flatnonzero(keep)
-        cell = cell.reshape(-1)[sel]
-        z = z.reshape(-1)[sel]
+        cell = cell[sel]
+        z = z[sel]
         top = np.full(n_cells, -np.inf)
         np.maximum.at(top, cell, z)
         # Colour of the highest point: of the points that reach their cell's top, the last in image
