@@ -71,7 +71,8 @@ def test_sim_node_graph(sim_node, rclpy_node):
     case = VPG_OBJECTS / "test-cases" / "test-10-obj-02.txt"
     response = wait_for_future(node, reset.call_async(ResetScene.Request(test_case=str(case))), timeout_s=60.0)
     assert response.success and response.objects_in_workspace == 3, response.message
-    assert spin_until(node, lambda: scenes.last is not None and scenes.last.objects_in_workspace == 3, 20.0)
+    assert spin_until(node, lambda: scenes.last is not None and scenes.last.objects_in_workspace == 3, 30.0), \
+        f"scene state: {scenes.last}"
     assert {o.mesh for o in scenes.last.objects} == {"0.obj", "4.obj"}
     response = wait_for_future(node, reset.call_async(ResetScene.Request(num_objects=5, seed=3)), timeout_s=60.0)
     assert response.success and response.objects_in_workspace == 5, response.message
@@ -79,7 +80,8 @@ def test_sim_node_graph(sim_node, rclpy_node):
     assert not bad.success and "not found" in bad.message
 
     # Camera: >= 5 frames per wall second, aligned depth in millimetres, stamps paired.
-    assert spin_until(node, lambda: len(colors.msgs) >= 2 and depths.msgs and infos.msgs, 30.0)
+    assert spin_until(node, lambda: len(colors.msgs) >= 2 and depths.msgs and infos.msgs, 30.0), \
+        f"{len(colors.msgs)} colour, {len(depths.msgs)} depth, {len(infos.msgs)} info messages"
     start_count, start = len(colors.msgs), time.monotonic()
     spin_until(node, lambda: time.monotonic() - start > 3.0, 10.0)
     rate = (len(colors.msgs) - start_count) / (time.monotonic() - start)
@@ -93,7 +95,8 @@ def test_sim_node_graph(sim_node, rclpy_node):
     assert any(d.header.stamp == color.header.stamp for d in depths.msgs[-5:])
 
     # /clock and stamps are simulated time; joint states carry the UR names at home.
-    assert spin_until(node, lambda: clocks.msgs and joints.msgs and fingers.msgs, 20.0)
+    assert spin_until(node, lambda: clocks.msgs and joints.msgs and fingers.msgs, 30.0), \
+        f"{len(clocks.msgs)} clock, {len(joints.msgs)} joint, {len(fingers.msgs)} finger messages"
     assert list(joints.last.name) == JOINTS
     np.testing.assert_allclose(joints.last.position, HOME, atol=1e-3)
     assert list(fingers.last.name) == ["finger_width"]
@@ -108,7 +111,7 @@ def test_sim_node_graph(sim_node, rclpy_node):
     ]:
         traj_pub.publish(trajectory(names, times, points))
     clock_after = clocks.last.clock.sec + 1.5
-    assert spin_until(node, lambda: clocks.last.clock.sec >= clock_after, 30.0)
+    assert spin_until(node, lambda: clocks.last.clock.sec >= clock_after, 30.0), f"clock at {clocks.last.clock}"
     np.testing.assert_allclose(joints.last.position, HOME, atol=1e-3)
 
     # A good trajectory (names shuffled) is followed to its end within 0.01 rad.

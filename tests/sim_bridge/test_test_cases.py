@@ -36,7 +36,7 @@ def test_arch_parts_cover_the_arch_and_leave_its_tunnel_open():
     # No part reaches into the tunnel (radius 2.5 cm about the bottom-face axis).
     radius = (vertices[:, 2].max() - vertices[:, 2].min()) / 2
     r = np.hypot(corners[:, 0], corners[:, 2] - vertices[:, 2].min())
-    assert r.min() >= radius * np.cos(np.pi / 12) - 1e-9
+    assert r.min() >= radius * np.cos(np.pi / 8) - 1e-9
 
 
 @pytest.mark.slow

@@ -29,6 +29,8 @@ from vpg_sim_bridge.trajectory_follower import (JointLimits, JointTrajectory, Tr
                                                 make_trajectory)
 
 LOG = logging.getLogger(__name__)
+# Largest change of any joint (rad, m) or object pose value (m, quaternion) for which a frame is reused.
+FRAME_REUSE_TOLERANCE = 5e-4
 __all__ = ["SimCell", "ObjectPose", "TrajectoryRejected", "joint_limits_from_config"]
 
 
@@ -48,7 +50,7 @@ class ObjectPose:
 class PhysicsSettings:
     """Solver and contact settings chosen so grasps hold and stacks settle (see the tests)."""
 
-    solver_iterations: int = 100
+    solver_iterations: int = 50
     # While a scene drops and settles nothing is grasped: fewer iterations make resets fast.
     scene_solver_iterations: int = 20
     object_friction: float = 1.0
@@ -132,8 +134,8 @@ class SimCell:
                                         basePosition=centre)
         p.changeDynamics(self._table, -1, lateralFriction=self.physics.table_friction)
         floor_half = [2.0, 2.0, 0.05]
-        self._floor = p.createMultiBody(0, p.createCollisionShape(p.GEOM_BOX, halfExtents=floor_half),
-                                        p.createVisualShape(p.GEOM_BOX, halfExtents=floor_half, rgbaColor=[0.3, 0.3, 0.3, 1]),
+        # No visual shape: the camera never sees past the table, and a full-screen box costs render time.
+        self._floor = p.createMultiBody(0, p.createCollisionShape(p.GEOM_BOX, halfExtents=floor_half), -1,
                                         basePosition=[0, 0, top - 0.35])
         self._robot = p.loadURDF(str(self._urdf_path), [0, 0, 0], [0, 0, 0, 1], useFixedBase=True,
                                  flags=p.URDF_USE_INERTIA_FROM_FILE)
@@ -151,6 +153,7 @@ class SimCell:
                                self._gripper_geometry, self.physics.pad_friction)
         self._objects = []
         self._trajectory = None
+        self._last_frame = None
         self.set_joint_positions_now(self.home_positions)
 
     def _asset(self, mesh: str) -> BlockAsset:
@@ -179,8 +182,11 @@ class SimCell:
         body = p.createMultiBody(asset.mass_kg, collision, visual, basePosition=list(placed.position),
                                  baseOrientation=camera_model.matrix_to_quaternion(placed.rotation))
         p.changeVisualShape(body, -1, rgbaColor=[*placed.color_rgb, 1.0])
+        # Resting blocks may sleep (skipped by the solver until something touches them): a settled
+        # pile then costs almost nothing per step.
         p.changeDynamics(body, -1, lateralFriction=self.physics.object_friction, spinningFriction=self.physics.rolling_friction,
-                         rollingFriction=self.physics.rolling_friction, restitution=0.0)
+                         rollingFriction=self.physics.rolling_friction, restitution=0.0,
+                         activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING)
         self._objects.append(_Object(body, placed))
         return body
 
@@ -338,8 +344,32 @@ class SimCell:
         return self.gripper_width()
 
     # --- sensing -----------------------------------------------------------------------------
+    def _visual_state(self) -> np.ndarray:
+        """Everything a frame depends on: arm and finger joints, object poses."""
+        p = self._p
+        values = [s[0] for s in p.getJointStates(self._robot, range(p.getNumJoints(self._robot)))]
+        for obj in self._objects:
+            position, orientation = p.getBasePositionAndOrientation(obj.body)
+            values.extend(position)
+            values.extend(orientation)
+        return np.asarray(values)
+
     def render_camera(self) -> tuple[np.ndarray, np.ndarray]:
-        """Colour (480, 640, 3) uint8 RGB and metric z depth (480, 640) float32 m (0 = no return)."""
+        """Colour (480, 640, 3) uint8 RGB and metric z depth (480, 640) float32 m (0 = no return).
+
+        When nothing moved by more than ``FRAME_REUSE_TOLERANCE`` (0.5 mm, or 5e-4 rad / quaternion
+        units) since the last rendered frame, that frame is returned again (copies): the simulated
+        camera has no noise, a render costs ~0.15 s of CPU, and resting piles creep by ~1 mm/s.
+        """
+        state = self._visual_state()
+        last = self._last_frame
+        if last is not None and last[0].shape == state.shape and np.abs(last[0] - state).max() < FRAME_REUSE_TOLERANCE:
+            return last[1].copy(), last[2].copy()
+        rgb, depth = self._render()
+        self._last_frame = (state, rgb, depth)
+        return rgb.copy(), depth.copy()
+
+    def _render(self) -> tuple[np.ndarray, np.ndarray]:
         cam = self.config.camera
         _, _, rgba, depth, _ = self._p.getCameraImage(
             cam.width, cam.height, self._view, self._projection, shadow=0,

@@ -122,7 +122,7 @@ def load_block_asset(mesh: str, source_dir: pathlib.Path | None = None) -> Block
         write_obj(visual, vertices, faces)
     collision = visual
     if mesh in CONCAVE_MESHES:
-        collision = out / f"{stem}_{digest}_convex_parts6.obj"
+        collision = out / f"{stem}_{digest}_convex_parts4.obj"
         if not collision.is_file():
             write_convex_parts(collision, arch_convex_parts(vertices))
     triangles = TriangleMesh(vertices, faces)
@@ -130,7 +130,7 @@ def load_block_asset(mesh: str, source_dir: pathlib.Path | None = None) -> Block
                       PRIMITIVE_MESHES.get(mesh, ""))
 
 
-def arch_convex_parts(vertices: np.ndarray, sectors: int = 6) -> list[np.ndarray]:
+def arch_convex_parts(vertices: np.ndarray, sectors: int = 4) -> list[np.ndarray]:
     """Convex pieces (each an (8..10, 3) vertex array) of the arch block, centred vertices in metres.
 
     Why not ``pybullet.vhacd``: on this mesh it returns 2-4 hulls at any setting tried (resolution up to
@@ -138,8 +138,8 @@ def arch_convex_parts(vertices: np.ndarray, sectors: int = 6) -> list[np.ndarray
     cases would be pushed out. The arch is a box with a half-cylinder tunnel along y (radius = half the
     box height, axis on the bottom face, centred in x), so it is cut into two pillars, and the part
     above the tunnel into angular sectors around the tunnel axis whose inner side is the chord of the
-    arc (deviation from the true arc: r (1 - cos(pi / 2 sectors)), 0.85 mm for 6 sectors; each part costs
-    contact time, 12 sectors made a pile of arches 4x slower).
+    arc (deviation from the true arc: r (1 - cos(pi / 2 sectors)), 1.9 mm for 4 sectors; each part costs
+    contact time: 12 sectors made a pile of arches 4x slower than 6, and arches are the costliest block).
     """
     lo, hi = vertices.min(axis=0), vertices.max(axis=0)
     x0, x1, z0, z1 = lo[0], hi[0], lo[2], hi[2]
