@@ -1,0 +1,157 @@
+"""What policy_node does, without ROS: keep recent heightmaps by stamp, choose actions on the
+latest one, rebuild training samples from the stamps a Transition message carries, learn, save
+and reset weights. Thread-safe: the node serves requests on one thread and trains on another, so
+every use of the network holds ``self.lock``.
+"""
+from __future__ import annotations
+
+import collections
+import dataclasses
+import logging
+import pathlib
+import threading
+import time
+from typing import Iterable, Optional
+
+import numpy as np
+
+from .action_selection import object_mask, select_action
+from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from .config import PolicyConfig
+from .networks import build_network
+from .records import ActionChoice, Transition, TrainStepResult
+from .trainer import Trainer
+
+LOG = logging.getLogger(__name__)
+LATEST_CHECKPOINT = "latest.pt"
+
+
+class PolicyUnavailable(RuntimeError):
+    """No action can be chosen now (no heightmap, a stale one, or an invalid request)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class StoredHeightmap:
+    """A heightmap as received: arrays, its grid and the steady-clock time it arrived (s)."""
+
+    stamp_ns: int
+    color: np.ndarray
+    height: np.ndarray
+    workspace: object
+    resolution_m: float
+    received_s: float
+
+
+@dataclasses.dataclass(frozen=True)
+class Decision:
+    choice: ActionChoice
+    q_maps: dict[int, np.ndarray]
+    heightmap: StoredHeightmap
+    inference_ms: float
+
+
+class PolicyCore:
+    def __init__(self, config: PolicyConfig, heightmap_size_px: int = 224, buffer_size: int = 16,
+                 weights_path: str = "", checkpoint_dir: str = "", resume: bool = False):
+        self.config = config
+        self.size = heightmap_size_px
+        self.trainer = Trainer(config, heightmap_size_px=heightmap_size_px)
+        self.lock = threading.Lock()
+        self.heightmaps: "collections.OrderedDict[int, StoredHeightmap]" = collections.OrderedDict()
+        self.buffer_size = max(2, buffer_size)
+        self.weights_path = weights_path
+        self.checkpoint_dir = pathlib.Path(checkpoint_dir) if checkpoint_dir else None
+        self.rng = np.random.default_rng(config.seed + 1)
+        latest = self.checkpoint_dir / LATEST_CHECKPOINT if self.checkpoint_dir else None
+        if resume and latest is not None and latest.is_file():
+            load_checkpoint(self.trainer, latest, resume=True)
+        elif weights_path:
+            load_checkpoint(self.trainer, weights_path, resume=False)
+
+    def add_heightmap(self, stamp_ns: int, color: np.ndarray, height: np.ndarray, workspace, resolution_m: float,
+                      received_s: Optional[float] = None) -> None:
+        """Keep a heightmap (HxWx3 uint8, HxW float32 m); raises ValueError for a wrong size."""
+        if color.shape != (self.size, self.size, 3) or height.shape != (self.size, self.size):
+            raise ValueError(f"policy expects {self.size}x{self.size} heightmaps, got colour {color.shape} and "
+                             f"height {height.shape}")
+        if not np.all(np.isfinite(height)):
+            height = np.nan_to_num(height, nan=0.0, posinf=0.0, neginf=0.0)
+        stored = StoredHeightmap(int(stamp_ns), color, height.astype(np.float32, copy=False), workspace,
+                                 float(resolution_m), time.monotonic() if received_s is None else received_s)
+        with self.lock:
+            self.heightmaps.pop(stored.stamp_ns, None)
+            self.heightmaps[stored.stamp_ns] = stored
+            while len(self.heightmaps) > self.buffer_size:
+                self.heightmaps.popitem(last=False)
+
+    def latest(self) -> Optional[StoredHeightmap]:
+        with self.lock:
+            return next(reversed(self.heightmaps.values()), None)
+
+    def decide(self, explore: bool, allowed: Iterable[int], max_age_s: float) -> Decision:
+        """Choose an action on the latest heightmap; raises PolicyUnavailable with the reason."""
+        allowed = [int(p) for p in allowed]
+        bad = [p for p in allowed if p not in (0, 1)]
+        if bad:
+            raise PolicyUnavailable(f"allowed_primitives may hold only 0 (PUSH) and 1 (GRASP), got {bad}")
+        if allowed and not set(allowed) & set(self.config.primitives):
+            raise PolicyUnavailable(f"method {self.config.method} has no network for primitives {allowed}")
+        heightmap = self.latest()
+        if heightmap is None:
+            raise PolicyUnavailable("no heightmap received yet on /vpg/heightmap")
+        age_s = time.monotonic() - heightmap.received_s
+        if max_age_s > 0 and age_s > max_age_s:
+            raise PolicyUnavailable(f"latest heightmap is {age_s:.1f} s old (max_heightmap_age_s {max_age_s}); "
+                                    "is heightmap_node running?")
+        mask = None
+        if self.config.use_object_mask:
+            dilation_px = int(round(self.config.mask_dilation_m / heightmap.resolution_m))
+            mask = object_mask(heightmap.height, self.config.mask_height_m, dilation_px)
+        with self.lock:
+            start = time.perf_counter()
+            q_maps = self.trainer.predict(heightmap.color, heightmap.height)
+            inference_ms = (time.perf_counter() - start) * 1000.0
+            epsilon = self.config.explore_probability(self.trainer.iteration) if explore else 0.0
+            choice = select_action(q_maps, heightmap.height, heightmap.workspace, heightmap.resolution_m,
+                                   allowed, epsilon, self.rng, mask)
+        return Decision(choice, q_maps, heightmap, inference_ms)
+
+    def transition_from_stamps(self, before_ns: int, after_ns: int, primitive: int, row: int, col: int,
+                               rotation: int, reward: float, grasp_success: bool,
+                               change_detected: bool) -> Transition:
+        """Rebuild a training sample from buffered heightmaps; raises KeyError naming a missing stamp."""
+        with self.lock:
+            before = self.heightmaps.get(int(before_ns))
+            after = self.heightmaps.get(int(after_ns))
+        for name, stamp, found in (("before", before_ns, before), ("after", after_ns, after)):
+            if found is None:
+                raise KeyError(f"no buffered heightmap with the {name} stamp {stamp} ns (buffer holds the last "
+                               f"{self.buffer_size}); the transition is dropped")
+        transition = Transition(before.color, before.height, int(primitive), int(row), int(col), int(rotation),
+                                float(reward), bool(grasp_success), bool(change_detected), after.color, after.height)
+        transition.validate(self.config.num_rotations)
+        return transition
+
+    def train(self, transition: Transition) -> TrainStepResult:
+        with self.lock:
+            return self.trainer.train_step(transition)
+
+    @property
+    def iteration(self) -> int:
+        return self.trainer.iteration
+
+    def save(self) -> pathlib.Path:
+        if self.checkpoint_dir is None:
+            raise CheckpointError("no checkpoint_dir set: nowhere to save")
+        with self.lock:
+            return save_checkpoint(self.trainer, self.checkpoint_dir / LATEST_CHECKPOINT)
+
+    def reset_weights(self) -> str:
+        """Back to ``weights_path`` (weights, optimiser, iteration and replay as saved), or to the
+        seeded initial weights when none is set. Returns what was done."""
+        with self.lock:
+            if self.weights_path:
+                load_checkpoint(self.trainer, self.weights_path, resume=True)
+                return f"weights reset to {self.weights_path} (iteration {self.trainer.iteration})"
+            self.trainer = Trainer(self.config, build_network(self.config, self.size), self.size)
+            return f"no weights path set: weights reset to the seeded initial {self.config.architecture()} network"

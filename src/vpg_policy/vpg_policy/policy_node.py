@@ -1,0 +1,165 @@
+"""policy_node: serves /vpg/select_action on the latest /vpg/heightmap, learns online from
+/vpg/transitions (training mode, on its own thread), publishes Q heat maps for viewers and
+resets its weights on /vpg/reset_weights. The work is done by PolicyCore (no ROS there)."""
+from __future__ import annotations
+
+import dataclasses
+import queue
+import threading
+
+import rclpy
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from sensor_msgs.msg import Image
+from std_srvs.srv import Trigger
+from vpg_interfaces.msg import Heightmap, Transition as TransitionMsg
+from vpg_interfaces.srv import SelectAction
+from vpg_perception.ros_conversions import msg_to_heightmap, numpy_to_image, stamp_to_ns
+
+from .action_selection import q_map_heat_image
+from .config import PolicyConfig
+from .policy_core import PolicyCore, PolicyUnavailable
+from .records import GRASP, PUSH
+
+NODE_PARAMETERS = {"weights": "", "checkpoint_dir": "", "resume": False, "training": False,
+                   "max_heightmap_age_s": 10.0, "save_interval": 50, "heightmap_buffer": 16, "publish_q_maps": True}
+
+
+def heightmap_size_px() -> int:
+    try:
+        from vpg_perception.cell_config import load_cell_config
+        return load_cell_config().grid_shape[0]
+    except (FileNotFoundError, KeyError, ValueError):
+        return 224
+
+
+class PolicyNode(Node):
+    def __init__(self):
+        super().__init__("policy_node")
+        values = {f.name: self.declare_parameter(f.name, f.default).value for f in dataclasses.fields(PolicyConfig)}
+        p = {name: self.declare_parameter(name, default).value for name, default in NODE_PARAMETERS.items()}
+        self.params = p
+        self.core = PolicyCore(PolicyConfig.from_mapping(values), heightmap_size_px(), p["heightmap_buffer"],
+                               p["weights"], p["checkpoint_dir"], p["resume"])
+        self.get_logger().info(f"{self.core.config.architecture()} on {self.core.trainer.device}, "
+                               f"training={p['training']}, iteration {self.core.iteration}")
+        self.train_queue: "queue.Queue" = queue.Queue(maxsize=32)
+        self.stop = threading.Event()
+        qos = QoSProfile(depth=2)
+        self.create_subscription(Heightmap, "/vpg/heightmap", self.heightmap_callback, qos,
+                                 callback_group=MutuallyExclusiveCallbackGroup())
+        self.create_subscription(TransitionMsg, "/vpg/transitions", self.transition_callback, 50,
+                                 callback_group=MutuallyExclusiveCallbackGroup())
+        self.create_service(SelectAction, "/vpg/select_action", self.select_callback,
+                            callback_group=MutuallyExclusiveCallbackGroup())
+        self.create_service(Trigger, "/vpg/reset_weights", self.reset_callback,
+                            callback_group=MutuallyExclusiveCallbackGroup())
+        self.q_publishers = {PUSH: self.create_publisher(Image, "/vpg/q_maps/push", 1),
+                             GRASP: self.create_publisher(Image, "/vpg/q_maps/grasp", 1)}
+        self.trainer_thread = threading.Thread(target=self.training_loop, daemon=True)
+        self.trainer_thread.start()
+
+    def heightmap_callback(self, msg):
+        try:
+            data = msg_to_heightmap(msg)
+            self.core.add_heightmap(data.stamp_ns, data.color, data.height, data.workspace, data.resolution)
+        except (ValueError, TypeError) as error:
+            self.get_logger().warning(f"heightmap rejected: {error}", throttle_duration_sec=5.0)
+
+    def select_callback(self, request, response):
+        try:
+            decision = self.core.decide(bool(request.explore), list(request.allowed_primitives),
+                                        float(self.params["max_heightmap_age_s"]))
+        except PolicyUnavailable as error:
+            response.success, response.message = False, str(error)
+            return response
+        except Exception as error:  # a bad request must never take the node down
+            self.get_logger().error(f"select_action failed: {error!r}")
+            response.success, response.message = False, f"policy error: {error}"
+            return response
+        c, hm = decision.choice, decision.heightmap
+        a = response.action
+        a.primitive, a.pixel_row, a.pixel_col, a.rotation_index = c.primitive, c.row, c.col, c.rotation
+        a.angle, a.q_value, a.explored = c.angle_rad, c.q_value, c.explored
+        a.heightmap_stamp.sec, a.heightmap_stamp.nanosec = divmod(hm.stamp_ns, 1_000_000_000)
+        a.pose.header.frame_id, a.pose.header.stamp = "base_link", a.heightmap_stamp
+        a.pose.pose.position.x, a.pose.pose.position.y, a.pose.pose.position.z = c.target.x_m, c.target.y_m, c.target.z_m
+        o = a.pose.pose.orientation
+        o.x, o.y, o.z, o.w = c.target.quaternion_xyzw
+        response.success = True
+        response.message = f"{'explored' if c.explored else 'greedy'} {'grasp' if c.primitive == GRASP else 'push'}"
+        response.best_push_q, response.best_grasp_q = c.best_push_q, c.best_grasp_q
+        response.inference_ms = decision.inference_ms
+        if self.params["publish_q_maps"]:
+            for primitive, q in decision.q_maps.items():
+                image = numpy_to_image(q_map_heat_image(q), "rgb8")
+                image.header = a.pose.header
+                self.q_publishers[primitive].publish(image)
+        return response
+
+    def transition_callback(self, msg):
+        if not self.params["training"]:
+            return
+        try:
+            transition = self.core.transition_from_stamps(
+                stamp_to_ns(msg.heightmap_before_stamp), stamp_to_ns(msg.heightmap_after_stamp),
+                msg.action.primitive, msg.action.pixel_row, msg.action.pixel_col, msg.action.rotation_index,
+                msg.reward, msg.grasp_success, msg.change_detected)
+            self.train_queue.put_nowait(transition)
+        except (KeyError, ValueError) as error:
+            self.get_logger().warning(f"transition not learned from: {error}")
+        except queue.Full:
+            self.get_logger().warning("training queue full: transition dropped (training slower than acting)")
+
+    def training_loop(self):
+        while not self.stop.is_set():
+            try:
+                transition = self.train_queue.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            try:
+                result = self.core.train(transition)
+                self.get_logger().info(f"iteration {result.iteration}: label {result.label:.3f}, "
+                                       f"loss {result.loss:.4f}, {result.step_ms:.0f} ms")
+                interval = int(self.params["save_interval"])
+                if self.params["checkpoint_dir"] and interval > 0 and result.iteration % interval == 0:
+                    self.get_logger().info(f"saved {self.core.save()}")
+            except Exception as error:  # one bad sample must not stop learning
+                self.get_logger().error(f"training step failed: {error!r}")
+
+    def reset_callback(self, request, response):
+        try:
+            response.message = self.core.reset_weights()
+            response.success = True
+        except Exception as error:
+            response.success, response.message = False, f"reset failed: {error}"
+        return response
+
+    def destroy_node(self):
+        self.stop.set()
+        self.trainer_thread.join(timeout=5.0)
+        if self.params["training"] and self.params["checkpoint_dir"] and self.core.iteration > 0:
+            self.core.save()
+        return super().destroy_node()
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = PolicyNode()
+        executor = MultiThreadedExecutor(num_threads=4)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
