@@ -47,15 +47,9 @@ executor_node:
     gripper_timeout_s: 3.0
     goal_tolerance_rad: 0.01
     goal_time_tolerance_s: 2.0
-    autonomous: false
-    explore: true
-    max_actions: 0
     heightmap_timeout_s: 10.0
     policy_timeout_s: 60.0
     trajectory_interface: topic
-    record: false
-    record_name: ""
-    record_dir: bags
     record_topics: [/camera/camera/color/image_raw, /camera/camera/aligned_depth_to_color/image_raw,
                     /camera/camera/color/camera_info, /vpg/heightmap, /joint_states, /onrobot/joint_states,
                     /scaled_joint_trajectory_controller/joint_trajectory,

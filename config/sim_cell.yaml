@@ -86,18 +86,14 @@ executor_node:
     # Execution watch on /joint_states: final joint tolerance (rad) and time past the end (s).
     goal_tolerance_rad: 0.02
     goal_time_tolerance_s: 2.0
-    # Autonomous loop: heightmap -> /vpg/select_action -> execute -> Transition (0 = no limit).
-    autonomous: false
-    explore: true
-    max_actions: 0
+    # Run-time switches stay node defaults, not listed here, because a node section in a params file
+    # outranks `-p name:=value` on the command line: autonomous (false), explore (true),
+    # max_actions (0 = no limit), record (false), record_name (run_<date>_<time>), record_dir (bags).
     heightmap_timeout_s: 10.0
     policy_timeout_s: 60.0
     # "topic" (default) or "follow_joint_trajectory" (needs control_msgs, not installed here).
     trajectory_interface: topic
-    # Record the run to <record_dir>/<record_name>.mcap (name empty = run_<date>_<time>).
-    record: false
-    record_name: ""
-    record_dir: bags
+    # Topics recorded to <record_dir>/<record_name>.mcap when record is true.
     record_topics: [/camera/camera/color/image_raw, /camera/camera/aligned_depth_to_color/image_raw,
                     /camera/camera/color/camera_info, /vpg/heightmap, /joint_states, /onrobot/joint_states,
                     /scaled_joint_trajectory_controller/joint_trajectory,

@@ -113,7 +113,8 @@ class ExecutorNode(Node):
             self.loop_thread.join(timeout=5.0)
         if self.recording is not None:
             stats = self.recording.recorder.close()
-            self.get_logger().info(f"bag closed: {dict(stats.written)} written, {stats.total_dropped} dropped")
+            # Not the node's logger: after Ctrl-C the context (and its /rosout publisher) is gone.
+            rclpy.logging.get_logger("vpg_executor.recorder").info(f"bag closed: {dict(stats.written)} written, {stats.total_dropped} dropped")
 
 
 def main(args=None):
