@@ -239,20 +239,22 @@ class HeightmapProjector:
         crop = (slice(row_any[0], row_any[-1] + 1), slice(col_any[0], col_any[-1] + 1))
         crop_shape = (crop[0].stop - crop[0].start, crop[1].stop - crop[1].start)
         keep, cell, z = self._crop_points(depth_m, candidate, crop, crop_shape)
-        sel = np.flatnonzero(keep)
-        cell = cell[sel]
-        z = z[sel]
-        top = np.full(n_cells, -np.inf)
-        np.maximum.at(top, cell, z)
+        # Points that failed a test go to one spare cell past the grid instead of being compacted
+        # out: most crop pixels pass, so this is cheaper than gathering the ones that do.
+        np.putmask(cell, ~keep, n_cells)
+        top = np.full(n_cells + 1, -np.inf)
+        with np.errstate(invalid="ignore"):  # NaN depths end in the spare cell
+            np.maximum.at(top, cell, z)
         # Colour of the highest point: of the points that reach their cell's top, the last in image
         # order wins the (sequential) fancy-index write of its pixel index; an RGB pixel then moves
         # as one 3-byte item, and unseen cells read the black pixel appended at the end.
         is_top = np.flatnonzero(z == top[cell])
         crop_rgb = np.ascontiguousarray(color[crop]).view(_RGB).reshape(-1)
-        winner = np.full(n_cells, crop_rgb.size, dtype=np.intp)
-        winner[cell[is_top]] = sel[is_top]
+        winner = np.full(n_cells + 1, crop_rgb.size, dtype=np.intp)
+        winner[cell[is_top]] = is_top
         crop_rgb = np.append(crop_rgb, np.zeros(1, dtype=_RGB))
-        color_hm = crop_rgb[winner].view(np.uint8).reshape(rows, cols, 3)
+        color_hm = crop_rgb[winner[:n_cells]].view(np.uint8).reshape(rows, cols, 3)
+        top = top[:n_cells]
         # Unseen cells hold -inf, which the clip at 0 turns into the required 0.
         height_hm = np.maximum(top - self.workspace[2, 0], 0.0).astype(np.float32).reshape(rows, cols)
         return color_hm, height_hm
