@@ -21,7 +21,7 @@ from vpg_perception.cell_config import CellConfig, REQUIRED_KEYS, find_config_di
 
 from .config import ExecutorConfig
 from .recorder import McapRecorder
-from .ros_motion import RosTopicBackend, control_msgs_available
+from .ros_motion import ControlMsgsBackend, RosTopicBackend
 from .ros_recording import DEFAULT_RECORD_TOPICS, TopicRecorder
 from .step_runner import StepRunner
 
@@ -55,11 +55,8 @@ class ExecutorNode(Node):
         self.config = ExecutorConfig.from_parameters(values)
         self.cell = CellConfig.from_parameters(values, source="executor_node parameters")
         self.group = ReentrantCallbackGroup()
-        if values["trajectory_interface"] != "topic":
-            ok, why = control_msgs_available()
-            self.get_logger().warning(why if not ok else "action interfaces are not wired yet; using the topics")
         self.transition_pub = self.create_publisher(Transition, "/vpg/transitions", 10)
-        self.backend = RosTopicBackend(self, self.config, self.group)
+        self.backend = self.make_backend(values["trajectory_interface"])
         self.recording = None
         if values["record"]:
             name = values["record_name"] or datetime.datetime.now().strftime("run_%Y%m%d_%H%M%S")
@@ -81,6 +78,16 @@ class ExecutorNode(Node):
                 self.select_client, self.stop_event, values["explore"], values["max_actions"], values["policy_timeout_s"]))
             self.loop_thread.start()
         self.get_logger().info(f"executor ready (autonomous={values['autonomous']}, speed x{self.config.speed_scaling})")
+
+    def make_backend(self, interface: str):
+        if interface == "follow_joint_trajectory":
+            try:
+                return ControlMsgsBackend(self, self.config, self.group)
+            except RuntimeError as error:
+                self.get_logger().error(f"{error}")
+        elif interface != "topic":
+            self.get_logger().error(f"trajectory_interface must be 'topic' or 'follow_joint_trajectory', got {interface!r}")
+        return RosTopicBackend(self, self.config, self.group)
 
     def parameters_callback(self, params) -> SetParametersResult:
         for param in params:

@@ -182,3 +182,64 @@ class RosTopicBackend:
             if self._width is None:
                 raise MotionError(f"no {GRIPPER_STATES_TOPIC} received; is the gripper driver running?")
             return float(self._width)
+
+
+class ControlMsgsBackend(RosTopicBackend):
+    """The same backend over the drivers' actions: the UR driver's FollowJointTrajectory
+    (``/scaled_joint_trajectory_controller/follow_joint_trajectory``) and the OnRobot driver's
+    ParallelGripperCommand (``/onrobot/gripper_action``). Needs control_msgs; raises RuntimeError
+    saying so where it is not installed (as here: it is not on PyPI)."""
+
+    def __init__(self, node, config: ExecutorConfig, callback_group,
+                 trajectory_action: str = "/scaled_joint_trajectory_controller/follow_joint_trajectory",
+                 gripper_action: str = "/onrobot/gripper_action"):
+        ok, why = control_msgs_available()
+        if not ok:
+            raise RuntimeError(why)
+        from control_msgs.action import FollowJointTrajectory, ParallelGripperCommand
+        from rclpy.action import ActionClient
+
+        super().__init__(node, config, callback_group)
+        self._follow_type, self._gripper_type = FollowJointTrajectory, ParallelGripperCommand
+        self._follow = ActionClient(node, FollowJointTrajectory, trajectory_action, callback_group=callback_group)
+        self._gripper = ActionClient(node, ParallelGripperCommand, gripper_action, callback_group=callback_group)
+
+    def _wait(self, future, timeout_s: float, should_stop: Callable[[], bool]):
+        deadline = time.monotonic() + timeout_s
+        while not future.done():
+            if should_stop() or time.monotonic() > deadline:
+                return None
+            time.sleep(0.005)
+        return future.result()
+
+    def execute(self, trajectory: JointTrajectory, should_stop: Callable[[], bool]) -> None:
+        if not self._follow.wait_for_server(timeout_sec=2.0):
+            raise MotionError("FollowJointTrajectory server not found; is the UR driver running?")
+        goal = self._follow_type.Goal(trajectory=to_msg(trajectory))
+        handle = self._wait(self._follow.send_goal_async(goal), 5.0, should_stop)
+        if handle is None or not handle.accepted:
+            raise MotionError(f"the driver did not accept the {trajectory.label} trajectory")
+        limit = 3.0 * (trajectory.duration_s + self.config.goal_time_tolerance_s) + 10.0
+        result = self._wait(handle.get_result_async(), limit, should_stop)
+        if result is None:
+            handle.cancel_goal_async()
+            if should_stop():
+                raise Cancelled(f"cancelled during {trajectory.label}; driver goal cancelled")
+            raise MotionError(f"{trajectory.label}: no result from the driver within {limit:.0f} s")
+        if result.result.error_code != 0:
+            raise MotionError(f"{trajectory.label}: driver error {result.result.error_code}: {result.result.error_string}")
+
+    def command_gripper(self, width_m: float, should_stop: Callable[[], bool]) -> float:
+        if not self._gripper.wait_for_server(timeout_sec=2.0):
+            raise MotionError("ParallelGripperCommand server not found; is the OnRobot driver running?")
+        goal = self._gripper_type.Goal()
+        goal.command = JointState(name=["finger_width"], position=[float(width_m)])
+        handle = self._wait(self._gripper.send_goal_async(goal), 5.0, should_stop)
+        if handle is None or not handle.accepted:
+            raise MotionError("the gripper driver did not accept the command")
+        result = self._wait(handle.get_result_async(), self.config.gripper_timeout_s * 3.0, should_stop)
+        if result is None:
+            handle.cancel_goal_async()
+            raise Cancelled("cancelled while the gripper moved") if should_stop() else MotionError("gripper timed out")
+        width = finger_width(result.result.state)
+        return float(width if width is not None else self.gripper_width())

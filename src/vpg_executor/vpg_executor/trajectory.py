@@ -115,7 +115,7 @@ def _profile_1d(length: float, v_max: float, a_max: float, j_max: float) -> Traj
 
 def plan_tool_line(kinematics: UR5Kinematics, q_start: Sequence[float], p_end: Sequence[float], rotation: np.ndarray,
                    limits: MotionLimits, joint_names: Sequence[str], max_speed_m_s: float, max_acceleration_m_s2: float,
-                   sample_period_s: float = 0.008, waypoint_spacing_m: float = 0.002,
+                   sample_period_s: float = 0.008, waypoint_spacing_m: float = 0.005,
                    label: str = "") -> JointTrajectory:
     """Straight TCP line from FK(``q_start``) to ``p_end`` (m) at fixed ``rotation``: IK every
     ``waypoint_spacing_m`` along the line (each nearest the previous), then a jerk-limited speed
