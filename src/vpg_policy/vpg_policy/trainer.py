@@ -46,6 +46,15 @@ def immediate_reward(transition: Transition) -> float:
     return 0.5 if transition.change_detected else 0.0
 
 
+def pixel_huber_loss(maps: torch.Tensor, row: int, col: int, label: float,
+                     delta: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
+    """Summed Huber loss of ``[R, H, W]`` Q maps against ``label`` at cell (row, col) of every
+    map, nothing elsewhere (the original's label weights: 1 at the executed pixel, 0 around it).
+    Returns (loss, the R predicted values)."""
+    q = maps[:, row, col]
+    return F.smooth_l1_loss(q, torch.full_like(q, float(label)), reduction="sum", beta=delta), q
+
+
 class Trainer:
     """Owns the network, its SGD optimiser, the replay buffer and the iteration count."""
 
@@ -83,17 +92,21 @@ class Trainer:
         future = max(float(q.max()) for q in self.predict(transition.next_color_hm, transition.next_height_hm).values())
         return reward + self.config.discount * future
 
-    def _backprop(self, transition: Transition, label: float) -> tuple[float, float]:
-        """One SGD step on the Huber loss at the executed cell; returns (Q before the step, loss)."""
+    def executed_rotations(self, transition: Transition) -> list[int]:
+        """The executed rotation, and for a grasp also the 180-degree one (symmetric jaws)."""
         rotations = [transition.rotation]
         if transition.primitive == GRASP:
             rotations.append((transition.rotation + self.config.num_rotations // 2) % self.config.num_rotations)
+        return rotations
+
+    def _backprop(self, transition: Transition, label: float) -> tuple[float, float]:
+        """One SGD step on the Huber loss at the executed cell; returns (Q before the step, loss)."""
+        rotations = self.executed_rotations(transition)
         self.network.train()
         self.optimizer.zero_grad(set_to_none=True)
         maps = self.network(heightmap_tensor(transition.color_hm, transition.height_hm, self.device), rotations)
-        q = maps[transition.primitive][:, transition.row, transition.col]
-        target = torch.full_like(q, float(label))
-        loss = F.smooth_l1_loss(q, target, reduction="sum", beta=self.config.huber_delta)
+        loss, q = pixel_huber_loss(maps[transition.primitive], transition.row, transition.col, label,
+                                   self.config.huber_delta)
         loss.backward()
         self.optimizer.step()
         return float(q[0].detach()), float(loss.detach()) / len(rotations)
