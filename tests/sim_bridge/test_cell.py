@@ -4,7 +4,7 @@ import time
 import numpy as np
 import pytest
 
-from motion import SEED_Q, dh_forward, move_tcp, tool_down_rotation
+from motion import SEED_Q, dh_forward, move_tcp
 from vpg_sim_bridge.cell import TrajectoryRejected
 from vpg_sim_bridge.ground_truth import quaternion_to_matrix
 from sim_fixtures import cell, lone_cube_case  # noqa: F401 (fixtures)
@@ -73,6 +73,7 @@ def test_gripper_opens_closes_and_reports_width(cell):
 
 def grasp_and_carry(cell, case, yaw):
     cell.reset_scene(test_case=str(case))
+    cell.step(int(2.5 / cell.time_step_s))  # the resting cube falls asleep: the fingers must wake it
     cell.set_joint_positions_now(SEED_Q)
     move_tcp(cell, [-0.5, 0.0, 0.15], yaw, 1.0)
     cell.command_gripper(0.11)
@@ -167,3 +168,29 @@ def test_camera_projects_like_the_pinhole_model(cell, lone_cube_case):
     assert abs(rows.mean() - v) < 1.0 and abs(cols.mean() - u) < 1.0
     side_px = cam.fx * 0.05 / in_camera[2]
     assert abs((cols.max() - cols.min() + 1) - side_px) < 3
+
+
+def test_push_moves_a_block_that_has_come_to_rest(cell, lone_cube_case):
+    cell.reset_scene(test_case=str(lone_cube_case))
+    cell.step(int(3.0 / cell.time_step_s))  # long enough for the resting block to fall asleep
+    start = cell.object_states()[0].position
+    cell.set_joint_positions_now(SEED_Q)
+    cell.command_gripper(0.0)
+    cell.wait_gripper()
+    move_tcp(cell, [-0.58, 0.0, 0.10], 0.0, 1.0)
+    move_tcp(cell, [-0.58, 0.0, 0.015], 0.0, 0.8)
+    move_tcp(cell, [-0.48, 0.0, 0.015], 0.0, 1.5)
+    end = cell.object_states()[0].position
+    assert end[0] - start[0] > 0.03, (start, end)
+    assert abs(end[2] - start[2]) < 0.005
+
+
+def test_oblique_camera_looks_at_the_workspace_from_45_degrees():
+    from vpg_perception.cell_config import pose_to_matrix
+    from vpg_sim_bridge.camera import oblique_camera_pose
+
+    pose = pose_to_matrix(oblique_camera_pose(target_xyz=(-0.5, 0.0, 0.0), distance_m=0.9, elevation_deg=45.0))
+    optical_z = pose[:3, 2]
+    np.testing.assert_allclose(optical_z, [np.sqrt(0.5), 0.0, -np.sqrt(0.5)], atol=1e-9)
+    np.testing.assert_allclose(pose[:3, 3] + 0.9 * optical_z, [-0.5, 0.0, 0.0], atol=1e-9)
+    assert pose[2, 1] < 0  # image y (down in the picture) points down in the world

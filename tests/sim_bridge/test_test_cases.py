@@ -7,7 +7,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 from vpg_sim_bridge.ground_truth import quaternion_to_matrix, true_heightmap
 from vpg_sim_bridge.objects import MESH_NAMES, arch_convex_parts, load_block_asset
 from vpg_sim_bridge.test_cases import load_frame_fit, parse_test_case, upstream_test_cases
-from sim_fixtures import cell, lone_cube_case  # noqa: F401 (fixtures)
+from sim_fixtures import cell  # noqa: F401 (fixture)
 
 CASES = upstream_test_cases()
 IN_WORKSPACE = (4, 5, 3, 5, 5, 6, 3, 6, 6, 5, 4)  # test_cases_summary.txt

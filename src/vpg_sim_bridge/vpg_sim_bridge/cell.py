@@ -6,6 +6,7 @@ quaternions (x, y, z, w). Time is simulated time in seconds, advanced only by ``
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import logging
 import math
 import os
@@ -110,7 +111,7 @@ class SimCell:
                             gripper=self._gripper_geometry)
         folder = pathlib.Path(tempfile.gettempdir()) / f"vpg_sim_bridge_{os.getuid()}"
         folder.mkdir(exist_ok=True)
-        path = folder / f"ur5_rg2_{abs(hash(text)) % 10**12}.urdf"
+        path = folder / f"ur5_rg2_{hashlib.sha1(text.encode()).hexdigest()[:12]}.urdf"
         if not path.is_file():
             tmp = path.with_suffix(f".tmp{os.getpid()}")
             tmp.write_text(text)

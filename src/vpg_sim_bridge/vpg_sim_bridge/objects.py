@@ -3,21 +3,17 @@
 Meshes are read from the shared block folder (``/work/shared/vpg_objects`` or ``$VPG_OBJECTS_DIR``);
 re-centred copies and the arch's convex decomposition are cached under
 ``$XDG_CACHE_HOME/vpg_sim_bridge`` (with the upstream licence beside them), keyed by the source
-file's content, so a changed mesh is re-processed. No PyBullet client is needed except for the
-one-off ``pybullet.vhacd`` call.
+file's content, so a changed mesh is re-processed. Nothing here needs PyBullet.
 """
 from __future__ import annotations
 
 import dataclasses
 import hashlib
-import logging
 import os
 import pathlib
 import shutil
 
 import numpy as np
-
-LOG = logging.getLogger(__name__)
 
 # Upstream Tableau palette, RGB 0..1; object index i uses entry i % 10.
 UPSTREAM_COLORS = tuple(tuple(c / 255.0 for c in rgb) for rgb in (
