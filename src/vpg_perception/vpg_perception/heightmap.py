@@ -129,30 +129,31 @@ class HeightmapProjector:
         # x < x_max, and never a column past the grid when the workspace is not whole cells.
         self._col_limit = min(self._cols_f, float(self.shape[1]))
         self._row_limit = min(self._rows_f, float(self.shape[0]))
-        # The depth interval [lo, hi) per pixel that can land inside the workspace box (and below
-        # z_max), widened a little: a cheap float32 pre-filter that finds the image crop to work on;
-        # the exact float64 tests below decide.
-        lo = np.zeros((height, width))
+        # Which depths d keep pixel (u, v): each of 0 <= col < cols, 0 <= row < rows and z < z_max
+        # is linear in d, so together they are one interval [lo, hi) per pixel, computed once here.
+        # A frame's tests are then two comparisons of the raw depth, with no coordinate arithmetic.
+        lo = np.full((height, width), np.nextafter(0.0, 1.0))  # d > 0
         hi = np.full((height, width), np.inf)
-        for a, b, low, high in ((self._col_a, self._col_b, 0.0, self._cols_f),
-                                (self._row_a, self._row_b, 0.0, self._rows_f),
+        for a, b, low, high in ((self._col_a, self._col_b, 0.0, self._col_limit),
+                                (self._row_a, self._row_b, 0.0, self._row_limit),
                                 (self._z_a, self._z_b, -np.inf, limits[2, 1])):
             with np.errstate(divide="ignore", invalid="ignore"):
                 d_low, d_high = (low - b) / a, (high - b) / a
             inside_at_any_depth = (b >= low) & (b < high)
-            lo = np.maximum(lo, np.where(a > 0, d_low, np.where(a < 0, d_high, np.where(inside_at_any_depth, 0, np.inf))))
-            hi = np.minimum(hi, np.where(a > 0, d_high, np.where(a < 0, d_low, np.where(inside_at_any_depth, np.inf, 0))))
-        self._lo = (lo * (1 - 1e-5) - 1e-9).astype(np.float32)
-        self._hi = (hi * (1 + 1e-5) + 1e-9).astype(np.float32)
-        # Every depth that passes the pre-filter is then > 0, so that test can be skipped.
-        self._lo_positive = bool(np.all(self._lo > 0))
+            # a < 0 flips the inequalities: a*d+b >= low is d <= d_low, a*d+b < high is d > d_high.
+            lo = np.maximum(lo, np.where(a > 0, d_low, np.where(a < 0, np.nextafter(d_high, np.inf),
+                                                                 np.where(inside_at_any_depth, 0.0, np.inf))))
+            hi = np.minimum(hi, np.where(a > 0, d_high, np.where(a < 0, np.nextafter(d_low, np.inf),
+                                                                  np.where(inside_at_any_depth, np.inf, 0.0))))
+        self._lo64, self._hi64 = lo, hi
+        # The same tests for float32 depth (the camera's own precision): d32 >= lo exactly when
+        # d32 >= the smallest float32 >= lo, and likewise for d32 < hi.
+        self._lo32, self._hi32 = _ceil_to_float32(lo), _ceil_to_float32(hi)
         n_pixels = height * width
-        self._keep = np.empty(n_pixels, dtype=bool)
         self._cell = np.empty(n_pixels, dtype=np.intp)
         self._z = np.empty(n_pixels)
         n_band = _BAND_ROWS * width
         self._band_depth, self._band_col, self._band_row = (np.empty(n_band) for _ in range(3))
-        self._band_test = np.empty(n_band, dtype=bool)
         self._band_int = np.empty(n_band, dtype=np.intp)
 
     def matches(self, intrinsics: Any, camera_pose: Any, workspace: Any, resolution: float,
@@ -162,22 +163,19 @@ class HeightmapProjector:
                 and np.array_equal(np.asarray(camera_pose, dtype=np.float64), self.camera_pose)
                 and np.array_equal(workspace_limits(workspace), self.workspace))
 
-    def _crop_points(self, depth_m: np.ndarray, candidate: np.ndarray, crop: tuple[slice, slice],
-                     crop_shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Flat (keep mask, cell index, height z) of every crop pixel, exact float64 tests.
+    def _crop_points(self, depth_m: np.ndarray, crop: tuple[slice, slice], crop_shape: tuple[int, int]
+                     ) -> tuple[np.ndarray, np.ndarray]:
+        """Flat (cell index, height z) of every crop pixel, float64 (meaningful where kept).
 
         Works through the crop in bands of rows into preallocated buffers: the temporaries of a
-        band stay in cache and no frame pays for fresh page faults, which together about halve
-        this stage's time against whole-array NumPy expressions.
+        band stay in cache and no frame pays for fresh page faults.
         """
         rows_c, width_c = crop_shape
         n = rows_c * width_c
-        keep = self._keep[:n].reshape(crop_shape)
         cell = self._cell[:n].reshape(crop_shape)
         z = self._z[:n].reshape(crop_shape)
-        cols = self.shape[1]
+        rows, cols = self.shape
         r0, columns = crop[0].start, crop[1]
-        z_max = self.workspace[2, 1]
         with np.errstate(invalid="ignore", over="ignore"):
             for start in range(0, rows_c, _BAND_ROWS):
                 stop = min(rows_c, start + _BAND_ROWS)
@@ -186,32 +184,25 @@ class HeightmapProjector:
                 depth = self._band_depth[:m].reshape(stop - start, width_c)
                 colf = self._band_col[:m].reshape(depth.shape)
                 rowf = self._band_row[:m].reshape(depth.shape)
-                test = self._band_test[:m].reshape(depth.shape)
                 col_int = self._band_int[:m].reshape(depth.shape)
+                band_cell = cell[start:stop]
+                band_z = z[start:stop]
                 np.copyto(depth, depth_m[band])
                 np.multiply(depth, self._col_a[band], out=colf)
                 colf += self._col_b
                 np.multiply(depth, self._row_a[band], out=rowf)
                 rowf += self._row_b
-                band_z = z[start:stop]
                 np.multiply(depth, self._z_a[band], out=band_z)
                 band_z += self._z_b
-                band_keep = keep[start:stop]
-                np.copyto(band_keep, candidate[band])
-                if not self._lo_positive:
-                    band_keep &= np.greater(depth, 0, out=test)
-                band_keep &= np.greater_equal(colf, 0, out=test)
-                band_keep &= np.less(colf, self._col_limit, out=test)
-                band_keep &= np.greater_equal(rowf, 0, out=test)
-                band_keep &= np.less(rowf, self._row_limit, out=test)
-                band_keep &= np.less(band_z, z_max, out=test)
-                # Truncation is floor where colf, rowf >= 0, the only cells kept.
-                band_cell = cell[start:stop]
+                # Kept pixels have 0 <= colf < cols up to rounding, so truncation is floor; the
+                # clip absorbs that rounding. Pixels not kept hold garbage and are masked later.
                 np.copyto(band_cell, rowf, casting="unsafe")
+                np.clip(band_cell, 0, rows - 1, out=band_cell)
                 band_cell *= cols
                 np.copyto(col_int, colf, casting="unsafe")
+                np.clip(col_int, 0, cols - 1, out=col_int)
                 band_cell += col_int
-        return keep.reshape(-1), cell.reshape(-1), z.reshape(-1)
+        return cell.reshape(-1), z.reshape(-1)
 
     def project(self, color: np.ndarray, depth_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``color`` HxWx3 uint8, ``depth_m`` HxW metres (0 / NaN / inf / negative = no return) ->
@@ -227,18 +218,21 @@ class HeightmapProjector:
             raise ValueError(f"depth_m must be float metres, got {depth_m.dtype}; convert 16UC1 with depth_mm_to_m")
         rows, cols = self.shape
         n_cells = rows * cols
-        depth32 = depth_m if depth_m.dtype == np.float32 else depth_m.astype(np.float32)
-        candidate = depth32 >= self._lo
-        candidate &= depth32 < self._hi
-        if not self._lo_positive:
-            candidate &= depth32 > 0
-        row_any = np.flatnonzero(candidate.any(axis=1))
+        if depth_m.dtype == np.float32:
+            keep = depth_m >= self._lo32
+            keep &= depth_m < self._hi32
+        else:
+            depth_m = depth_m.astype(np.float64, copy=False)
+            keep = depth_m >= self._lo64
+            keep &= depth_m < self._hi64
+        row_any = np.flatnonzero(keep.any(axis=1))
         if row_any.size == 0:
             return np.zeros((rows, cols, 3), dtype=np.uint8), np.zeros((rows, cols), dtype=np.float32)
-        col_any = np.flatnonzero(candidate.any(axis=0))
+        col_any = np.flatnonzero(keep.any(axis=0))
         crop = (slice(row_any[0], row_any[-1] + 1), slice(col_any[0], col_any[-1] + 1))
         crop_shape = (crop[0].stop - crop[0].start, crop[1].stop - crop[1].start)
-        keep, cell, z = self._crop_points(depth_m, candidate, crop, crop_shape)
+        cell, z = self._crop_points(depth_m, crop, crop_shape)
+        keep = np.ascontiguousarray(keep[crop]).reshape(-1)
         # Points that failed a test go to one spare cell past the grid instead of being compacted
         # out: most crop pixels pass, so this is cheaper than gathering the ones that do.
         np.putmask(cell, ~keep, n_cells)
@@ -258,6 +252,14 @@ class HeightmapProjector:
         # Unseen cells hold -inf, which the clip at 0 turns into the required 0.
         height_hm = np.maximum(top - self.workspace[2, 0], 0.0).astype(np.float32).reshape(rows, cols)
         return color_hm, height_hm
+
+
+def _ceil_to_float32(values: np.ndarray) -> np.ndarray:
+    """The smallest float32 >= each value (inf stays inf)."""
+    rounded = values.astype(np.float32)
+    below = rounded.astype(np.float64) < values
+    rounded[below] = np.nextafter(rounded[below], np.float32(np.inf))
+    return rounded
 
 
 _cached: list[HeightmapProjector] = []
