@@ -127,3 +127,12 @@ def test_local_top_is_the_window_maximum():
     height[100, 103] = 0.05
     assert primitives.local_top(height, 100, 100, 5) == pytest.approx(0.05)
     assert primitives.local_top(height, 100, 100, 2) == 0.0
+
+
+def test_home_pose_keeps_the_arm_out_of_the_camera_view(cell, tmp_path):
+    place_lone_cube(cell, tmp_path, -0.5, 0.0)
+    cell.set_joint_positions_now(EXECUTOR_CONFIG.home)
+    _, depth = cell.render_camera()
+    camera_z = CELL_CONFIG.camera.pose_matrix[2, 3]
+    # The nearest thing the camera sees is the cube's top: no arm link in the picture.
+    assert depth[depth > 0].min() == pytest.approx(camera_z - 2 * CUBE_HALF_M, abs=0.003)
