@@ -146,6 +146,10 @@ class HeightmapProjector:
             hi = np.minimum(hi, np.where(a > 0, d_high, np.where(a < 0, np.nextafter(d_low, np.inf),
                                                                   np.where(inside_at_any_depth, np.inf, 0.0))))
         self._lo64, self._hi64 = lo, hi
+        # A camera aligned with base_link's axes (a common top-down mounting, and the sim's) has
+        # coefficients that vary along one image axis only: keep those as broadcastable vectors,
+        # which saves reading three full coefficient images per frame.
+        self._col_a, self._row_a, self._z_a = (_compact(a) for a in (self._col_a, self._row_a, self._z_a))
         # The same tests for float32 depth (the camera's own precision): d32 >= lo exactly when
         # d32 >= the smallest float32 >= lo, and likewise for d32 < hi.
         self._lo32, self._hi32 = _ceil_to_float32(lo), _ceil_to_float32(hi)
@@ -188,11 +192,11 @@ class HeightmapProjector:
                 band_cell = cell[start:stop]
                 band_z = z[start:stop]
                 np.copyto(depth, depth_m[band])
-                np.multiply(depth, self._col_a[band], out=colf)
+                np.multiply(depth, _band(self._col_a, *band), out=colf)
                 colf += self._col_b
-                np.multiply(depth, self._row_a[band], out=rowf)
+                np.multiply(depth, _band(self._row_a, *band), out=rowf)
                 rowf += self._row_b
-                np.multiply(depth, self._z_a[band], out=band_z)
+                np.multiply(depth, _band(self._z_a, *band), out=band_z)
                 band_z += self._z_b
                 # Kept pixels have 0 <= colf < cols up to rounding, so truncation is floor; the
                 # clip absorbs that rounding. Pixels not kept hold garbage and are masked later.
@@ -252,6 +256,20 @@ class HeightmapProjector:
         # Unseen cells hold -inf, which the clip at 0 turns into the required 0.
         height_hm = np.maximum(top - self.workspace[2, 0], 0.0).astype(np.float32).reshape(rows, cols)
         return color_hm, height_hm
+
+
+def _compact(values: np.ndarray) -> np.ndarray:
+    """``values`` (H x W) as H x 1, 1 x W or 1 x 1 when it is exactly constant along the other axes."""
+    if np.all(values == values[:1, :]):
+        values = values[:1, :]
+    if np.all(values == values[:, :1]):
+        values = values[:, :1]
+    return np.ascontiguousarray(values)
+
+
+def _band(values: np.ndarray, rows: slice, columns: slice) -> np.ndarray:
+    """The rows x columns block of a full or ``_compact`` coefficient array (broadcastable)."""
+    return values[rows if values.shape[0] > 1 else slice(None), columns if values.shape[1] > 1 else slice(None)]
 
 
 def _ceil_to_float32(values: np.ndarray) -> np.ndarray:
