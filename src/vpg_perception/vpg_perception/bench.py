@@ -92,6 +92,7 @@ def main(argv: list[str] | None = None) -> int:
         "library_runs": len(library),
         "reference_runs": len(reference),
         "library_median_ms": round(lib_ms, 3),
+        "library_min_ms": round(float(np.min(library)), 3),
         "library_p10_ms": round(float(np.percentile(library, 10)), 3),
         "library_p90_ms": round(float(np.percentile(library, 90)), 3),
         "reference_median_ms": round(ref_ms, 2),
@@ -109,7 +110,8 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(summary, indent=2))
     else:
         print(f"heightmap {summary['image']} -> {summary['grid']}, {args.frames} frames, core {pinned}, {summary['cpu']}")
-        print(f"  compute_heightmap   median {lib_ms:8.3f} ms  (p10 {summary['library_p10_ms']:.3f}, "
+        print(f"  compute_heightmap   median {lib_ms:8.3f} ms  (min {summary['library_min_ms']:.3f}, "
+              f"p10 {summary['library_p10_ms']:.3f}, "
               f"p90 {summary['library_p90_ms']:.3f}; {len(library)} runs)")
         print(f"  reference port      median {ref_ms:8.2f} ms  ({len(reference)} runs)")
         print(f"  speed-up            {summary['speedup']:.1f}x   identical results: {summary['identical_results']}")

@@ -129,7 +129,11 @@ class HeightmapNode(Node):
             return
         header = Header(frame_id=self.get_parameter("base_frame").value,
                         stamp=Time(sec=data.stamp_ns // 1_000_000_000, nanosec=data.stamp_ns % 1_000_000_000))
-        msg = heightmap_to_msg(data.color, data.height, data.resolution, data.workspace, header)
+        try:
+            msg = heightmap_to_msg(data.color, data.height, data.resolution, data.workspace, header)
+        except ValueError as error:  # a library bug, not bad input: say so, keep running
+            self.get_logger().error(f"could not build the Heightmap message: {error}", throttle_duration_sec=5.0)
+            return
         self.heightmap_pub.publish(msg)
         self.color_pub.publish(msg.color)
         self.height_pub.publish(msg.height)
