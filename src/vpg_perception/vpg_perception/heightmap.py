@@ -12,13 +12,17 @@ Ties (two points of a cell at exactly the same height, common on flat surfaces s
 go to the later pixel in row-major image order, as the original's ascending write order does with a
 stable sort.
 
-The speed comes from not sorting: per-pixel ray coefficients are cached for a camera (intrinsics,
-pose, image size), so a frame costs three multiply-adds per pixel for the transform, one
-``np.maximum.at`` for the highest point per cell and one masked fancy-index write for its colour.
+The speed comes from not sorting and from doing per camera what does not depend on depth:
+``HeightmapProjector`` caches, per pixel, the depth interval that lands inside the workspace (so a
+frame's filtering is two comparisons of the raw depth image) and the linear coefficients of its
+grid column, row and height; a frame then costs three multiply-adds per pixel of the image crop
+that sees the workspace, one ``np.maximum.at`` for the highest point per cell and one
+fancy-index write for its colour. A projector reuses its buffers: use one per thread.
 """
 from __future__ import annotations
 
 import dataclasses
+import threading
 from typing import Any
 
 import numpy as np
@@ -280,7 +284,8 @@ def _ceil_to_float32(values: np.ndarray) -> np.ndarray:
     return rounded
 
 
-_cached: list[HeightmapProjector] = []
+# The last projector per thread: its buffers are reused frame to frame.
+_local = threading.local()
 
 
 def compute_heightmap(color: np.ndarray, depth_m: np.ndarray, intrinsics: Any, camera_pose: Any,
@@ -293,17 +298,18 @@ def compute_heightmap(color: np.ndarray, depth_m: np.ndarray, intrinsics: Any, c
     z_max]]`` metres in base_link (or a ``Workspace``); ``resolution`` metres per cell.
     Returns ``(color_hm, height_hm)``: rows x cols x 3 uint8 and rows x cols float32 metres above
     ``z_min`` (0 where unseen); rows index y, columns index x (224 x 224 for the VPG workspace).
-    The projector for the last camera is cached, so repeated calls with one camera are fast.
+    The projector for the last camera is cached per thread, so repeated calls with one camera are fast.
     """
     depth_m = np.asarray(depth_m)
     if depth_m.ndim != 2:
         raise ValueError(f"depth must be a 2-D HxW image, got shape {depth_m.shape}")
     image_shape = depth_m.shape
-    if not (_cached and _cached[0].matches(intrinsics, camera_pose, workspace, resolution, image_shape)):
+    projector = getattr(_local, "projector", None)
+    if projector is None or not projector.matches(intrinsics, camera_pose, workspace, resolution, image_shape):
         projector = HeightmapProjector(np.asarray(intrinsics), np.asarray(camera_pose), workspace_limits(workspace),
                                        float(resolution), image_shape)
-        _cached[:] = [projector]
-    return _cached[0].project(color, depth_m)
+        _local.projector = projector
+    return projector.project(color, depth_m)
 
 
 @dataclasses.dataclass
