@@ -19,10 +19,10 @@ import pybullet
 from pybullet_utils import bullet_client
 
 from vpg_perception.cell_config import CellConfig, find_config_dir, read_node_parameters
-from vpg_sim_bridge import camera as camera_model
-from vpg_sim_bridge.camera import RenderSettings
+from vpg_sim_bridge.camera import RenderSettings, matrix_to_quaternion
 from vpg_sim_bridge.gripper import Gripper
 from vpg_sim_bridge.objects import BlockAsset, load_block_asset
+from vpg_sim_bridge.renderer import MirrorObject, MirrorRenderer, VisualSnapshot
 from vpg_sim_bridge.robot_urdf import UR5_JOINT_NAMES, GripperGeometry, ur5_rg2_urdf
 from vpg_sim_bridge.scenes import DropSettings, random_drop
 from vpg_sim_bridge.test_cases import PlacedObject, parse_test_case
@@ -30,8 +30,6 @@ from vpg_sim_bridge.trajectory_follower import (JointLimits, JointTrajectory, Tr
                                                 make_trajectory)
 
 LOG = logging.getLogger(__name__)
-# Largest change of any joint (rad, m) or object pose value (m, quaternion) for which a frame is reused.
-FRAME_REUSE_TOLERANCE = 5e-4
 __all__ = ["SimCell", "ObjectPose", "TrajectoryRejected", "joint_limits_from_config"]
 
 
@@ -97,8 +95,8 @@ class SimCell:
         self._urdf_path = self._write_urdf()
         self._assets: dict[str, BlockAsset] = {}
         self._p = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
-        self._view = camera_model.view_matrix(config.camera)
-        self._projection = camera_model.projection_matrix(config.camera, render)
+        self._renderer: MirrorRenderer | None = None
+        self._generation = 0
         self._objects: list[_Object] = []
         self._trajectory: JointTrajectory | None = None
         self._trajectory_start_s = 0.0
@@ -130,6 +128,7 @@ class SimCell:
         # what falls off (the bin under drop_position is that floor: out of the workspace, out of view).
         half = [(ws.x_max - ws.x_min) / 2 + 0.2, (ws.y_max - ws.y_min) / 2 + 0.08, 0.05]
         centre = [(ws.x_max + ws.x_min) / 2, (ws.y_max + ws.y_min) / 2, top - 0.05]
+        self._table_half, self._table_centre = tuple(half), tuple(centre)
         self._table = p.createMultiBody(0, p.createCollisionShape(p.GEOM_BOX, halfExtents=half),
                                         p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=[0.55, 0.55, 0.55, 1]),
                                         basePosition=centre)
@@ -154,7 +153,7 @@ class SimCell:
                                self._gripper_geometry, self.physics.pad_friction)
         self._objects = []
         self._trajectory = None
-        self._last_frame = None
+        self._generation += 1
         self.set_joint_positions_now(self.home_positions)
 
     def _asset(self, mesh: str) -> BlockAsset:
@@ -181,7 +180,7 @@ class SimCell:
             self._shapes[placed.mesh] = (collision, visual)
         collision, visual = self._shapes[placed.mesh]
         body = p.createMultiBody(asset.mass_kg, collision, visual, basePosition=list(placed.position),
-                                 baseOrientation=camera_model.matrix_to_quaternion(placed.rotation))
+                                 baseOrientation=matrix_to_quaternion(placed.rotation))
         p.changeVisualShape(body, -1, rgbaColor=[*placed.color_rgb, 1.0])
         # Resting blocks may sleep (skipped by the solver until something touches them): a settled
         # pile then costs almost nothing per step.
@@ -345,39 +344,31 @@ class SimCell:
         return self.gripper_width()
 
     # --- sensing -----------------------------------------------------------------------------
-    def _visual_state(self) -> np.ndarray:
-        """Everything a frame depends on: arm and finger joints, object poses."""
+    def visual_snapshot(self) -> VisualSnapshot:
+        """What the camera would see now (cheap: poses only); render it with ``self.renderer``."""
         p = self._p
-        values = [s[0] for s in p.getJointStates(self._robot, range(p.getNumJoints(self._robot)))]
-        for obj in self._objects:
-            position, orientation = p.getBasePositionAndOrientation(obj.body)
-            values.extend(position)
-            values.extend(orientation)
-        return np.asarray(values)
+        joints = np.array([s[0] for s in p.getJointStates(self._robot, range(p.getNumJoints(self._robot)))])
+        poses = np.array([[*pos, *orn] for pos, orn in (p.getBasePositionAndOrientation(o.body) for o in self._objects)])
+        return VisualSnapshot(
+            scene_id=(self._generation, len(self._objects)), urdf_path=str(self._urdf_path),
+            table_half_extents=self._table_half, table_centre=self._table_centre,
+            objects=tuple(MirrorObject(str(self._asset(o.placed.mesh).visual_path), o.placed.color_rgb)
+                          for o in self._objects),
+            robot_joint_positions=joints, object_poses=poses.reshape(-1, 7))
+
+    @property
+    def renderer(self) -> MirrorRenderer:
+        """The camera's visual-only world (created on first use)."""
+        if self._renderer is None:
+            self._renderer = MirrorRenderer(self.config.camera, self.render_settings)
+        return self._renderer
 
     def render_camera(self) -> tuple[np.ndarray, np.ndarray]:
         """Colour (480, 640, 3) uint8 RGB and metric z depth (480, 640) float32 m (0 = no return).
 
-        When nothing moved by more than ``FRAME_REUSE_TOLERANCE`` (0.5 mm, or 5e-4 rad / quaternion
-        units) since the last rendered frame, that frame is returned again (copies): the simulated
-        camera has no noise, a render costs ~0.15 s of CPU, and resting piles creep by ~1 mm/s.
+        Renders the current state (see MirrorRenderer: an unchanged scene reuses the last frame).
         """
-        state = self._visual_state()
-        last = self._last_frame
-        if last is not None and last[0].shape == state.shape and np.abs(last[0] - state).max() < FRAME_REUSE_TOLERANCE:
-            return last[1].copy(), last[2].copy()
-        rgb, depth = self._render()
-        self._last_frame = (state, rgb, depth)
-        return rgb.copy(), depth.copy()
-
-    def _render(self) -> tuple[np.ndarray, np.ndarray]:
-        cam = self.config.camera
-        _, _, rgba, depth, _ = self._p.getCameraImage(
-            cam.width, cam.height, self._view, self._projection, shadow=0,
-            renderer=pybullet.ER_TINY_RENDERER, flags=pybullet.ER_NO_SEGMENTATION_MASK)
-        rgba = np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)
-        depth = np.asarray(depth, dtype=np.float32).reshape(cam.height, cam.width)
-        return np.ascontiguousarray(rgba[:, :, :3]), camera_model.linearize_depth(depth, self.render_settings)
+        return self.renderer.render(self.visual_snapshot())
 
     def _in_workspace(self, position) -> bool:
         ws = self.config.workspace
@@ -416,7 +407,9 @@ class SimCell:
         return self._asset(mesh)
 
     def close(self) -> None:
-        """Disconnect the physics client."""
+        """Disconnect the physics and camera clients."""
+        if self._renderer is not None:
+            self._renderer.close()
         try:
             self._p.disconnect()
         except pybullet.error:

@@ -1,10 +1,14 @@
 """sim_node: the PyBullet cell behind the real drivers' topics (UR driver, RG2 driver, realsense-ros).
 
 Physics runs in the main thread (SimRunner); subscriptions and /sim/reset run on an executor thread
-and reach the cell under a lock. Every stamp is simulated time, also published on /clock.
+and reach the cell under a lock; camera frames render in a child process from a pose snapshot
+(RenderProcess, fed by a publishing thread), so a render never holds up physics. A frame that falls
+due while the previous one is still rendering is skipped. Every stamp is simulated time, also
+published on /clock.
 """
 from __future__ import annotations
 
+import queue
 import threading
 
 import rclpy
@@ -24,6 +28,7 @@ from vpg_sim_bridge import ros_messages as conv
 from vpg_sim_bridge.camera import depth_to_millimetres, oblique_camera_pose
 from vpg_sim_bridge.cell import SimCell, TrajectoryRejected
 from vpg_sim_bridge.node_params import NODE_DEFAULTS, shared_defaults
+from vpg_sim_bridge.renderer import RenderProcess
 from vpg_sim_bridge.sim_runner import RunnerSettings, SimRunner
 
 CAMERA = "/camera/camera"
@@ -62,6 +67,11 @@ class SimNode(Node):
                                  self.trajectory_callback, 10)
         self.create_subscription(Float64MultiArray, "/onrobot/finger_width_controller/commands", self.gripper_callback, 10)
         self.create_service(ResetScene, "/sim/reset", self.reset_callback)
+        self.render_process = RenderProcess(self.config.camera, self.cell.render_settings)
+        self.frames: queue.Queue = queue.Queue(maxsize=1)
+        self.frames_skipped = 0
+        self.render_thread = threading.Thread(target=self.render_loop, daemon=True)
+        self.render_thread.start()
 
     def trajectory_callback(self, msg: JointTrajectory) -> None:
         try:
@@ -107,12 +117,31 @@ class SimNode(Node):
                     self.finger_pub.publish(conv.joint_state(stamp, ["finger_width"], [self.cell.gripper_width()]))
                 if due.scene_state:
                     self.scene_pub.publish(conv.scene_state(stamp, self.cell.object_states(), self.cell.objects_in_workspace()))
-                frame = None
                 if due.camera and (self.render_always or any(p.get_subscription_count() for p in camera_subs)):
-                    frame = self.cell.render_camera()
-            if frame is not None:
-                self.publish_frame(stamp, *frame)
+                    try:
+                        self.frames.put_nowait((stamp, self.cell.visual_snapshot()))
+                    except queue.Full:
+                        self.frames_skipped += 1
             self.runner.pace()
+        try:
+            self.frames.put(None, timeout=2.0)
+        except queue.Full:  # the publishing thread has stopped
+            self.render_process.close()
+
+    def render_loop(self) -> None:
+        """Render snapshots in the render process and publish them (publishing thread)."""
+        while True:
+            item = self.frames.get()
+            if item is None:
+                self.render_process.close()
+                return
+            stamp, snapshot = item
+            try:
+                frame = self.render_process.render(snapshot)
+            except (RuntimeError, EOFError, OSError) as error:
+                self.get_logger().error(f"camera stopped: {error}")
+                return
+            self.publish_frame(stamp, *frame)
 
     def publish_frame(self, stamp, rgb, depth_m) -> None:
         head = conv.header(stamp, conv.OPTICAL_FRAME)
@@ -148,6 +177,7 @@ def main(args=None):
         if spinner.is_alive():
             spinner.join(timeout=2.0)
         if node is not None:
+            node.render_thread.join(timeout=3.0)
             node.destroy_node()
 
 
