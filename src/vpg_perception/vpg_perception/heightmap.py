@@ -36,6 +36,9 @@ DEPTH_MM_TO_M = np.float32(0.001)
 _RGB = np.dtype("V3")
 # Rows of the image crop processed at a time (a band's temporaries, ~100 x 640 doubles, fit in L2).
 _BAND_ROWS = 96
+# Kept off the far edge of the grid (in cells, 2e-12 m at 2 mm): far above float64 rounding of the
+# cell coordinate, far below anything physical.
+_SLIVER_CELLS = 1e-9
 
 
 def depth_mm_to_m(depth_mm: np.ndarray) -> np.ndarray:
@@ -130,9 +133,10 @@ class HeightmapProjector:
         self._z_b = offset[2]
         self._cols_f = (limits[0, 1] - limits[0, 0]) / res
         self._rows_f = (limits[1, 1] - limits[1, 0]) / res
-        # x < x_max, and never a column past the grid when the workspace is not whole cells.
-        self._col_limit = min(self._cols_f, float(self.shape[1]))
-        self._row_limit = min(self._rows_f, float(self.shape[0]))
+        # x < x_max, and never a column past the grid when the workspace is not whole cells; less
+        # a sliver of 1e-9 cell, so that rounding in d * a + b can never truncate to cols.
+        self._col_limit = min(self._cols_f, float(self.shape[1])) - _SLIVER_CELLS
+        self._row_limit = min(self._rows_f, float(self.shape[0])) - _SLIVER_CELLS
         # Which depths d keep pixel (u, v): each of 0 <= col < cols, 0 <= row < rows and z < z_max
         # is linear in d, so together they are one interval [lo, hi) per pixel, computed once here.
         # A frame's tests are then two comparisons of the raw depth, with no coordinate arithmetic.
@@ -182,7 +186,7 @@ class HeightmapProjector:
         n = rows_c * width_c
         cell = self._cell[:n].reshape(crop_shape)
         z = self._z[:n].reshape(crop_shape)
-        rows, cols = self.shape
+        cols = self.shape[1]
         r0, columns = crop[0].start, crop[1]
         with np.errstate(invalid="ignore", over="ignore"):
             for start in range(0, rows_c, _BAND_ROWS):
@@ -202,13 +206,11 @@ class HeightmapProjector:
                 rowf += self._row_b
                 np.multiply(depth, _band(self._z_a, *band), out=band_z)
                 band_z += self._z_b
-                # Kept pixels have 0 <= colf < cols up to rounding, so truncation is floor; the
-                # clip absorbs that rounding. Pixels not kept hold garbage and are masked later.
+                # Kept pixels have 0 <= colf < cols - 1e-9 up to ~1e-13 rounding, so truncation
+                # is floor and stays on the grid. Pixels not kept hold garbage, masked later.
                 np.copyto(band_cell, rowf, casting="unsafe")
-                np.clip(band_cell, 0, rows - 1, out=band_cell)
                 band_cell *= cols
                 np.copyto(col_int, colf, casting="unsafe")
-                np.clip(col_int, 0, cols - 1, out=col_int)
                 band_cell += col_int
         return cell.reshape(-1), z.reshape(-1)
 
