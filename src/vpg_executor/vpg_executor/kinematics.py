@@ -66,28 +66,6 @@ def rotation_angle_between(r1: np.ndarray, r2: np.ndarray) -> float:
     return math.atan2(sin_part, (m[0, 0] + m[1, 1] + m[2, 2] - 1.0) / 2.0)
 
 
-def _dh_batch(theta: np.ndarray, d: float, a: float, alpha: float) -> np.ndarray:
-    """(N, 4, 4) standard DH transforms Rz(theta) Tz(d) Tx(a) Rx(alpha)."""
-    ct, st = np.cos(theta), np.sin(theta)
-    ca, sa = math.cos(alpha), math.sin(alpha)
-    out = np.zeros((len(theta), 4, 4))
-    out[:, 0, 0], out[:, 0, 1], out[:, 0, 2], out[:, 0, 3] = ct, -st * ca, st * sa, a * ct
-    out[:, 1, 0], out[:, 1, 1], out[:, 1, 2], out[:, 1, 3] = st, ct * ca, -ct * sa, a * st
-    out[:, 2, 1], out[:, 2, 2], out[:, 2, 3] = sa, ca, d
-    out[:, 3, 3] = 1.0
-    return out
-
-
-def _inv_batch(t: np.ndarray) -> np.ndarray:
-    """Inverse of rigid transforms (N, 4, 4)."""
-    out = np.zeros_like(t)
-    r_t = np.swapaxes(t[:, :3, :3], 1, 2)
-    out[:, :3, :3] = r_t
-    out[:, :3, 3] = -(r_t @ t[:, :3, 3:4])[:, :, 0]
-    out[:, 3, 3] = 1.0
-    return out
-
-
 @dataclasses.dataclass(frozen=True)
 class UR5Kinematics:
     """UR5 + RG2 kinematics.
@@ -140,51 +118,64 @@ class UR5Kinematics:
 
     def all_solutions_tool0(self, target: np.ndarray) -> np.ndarray:
         """Every analytic solution (K <= 8, 6) in (-pi, pi] for a tool0 pose (4x4); raises IKError
-        when there is none. Computed for all branches at once (numpy batches keep IK fast)."""
+        when there is none. Plain float arithmetic: for 8 small branches it beats numpy's per-call
+        overhead several times over."""
         d1, _, _, d4, d5, d6 = UR5_D
         a2, a3 = UR5_A[1], UR5_A[2]
-        p06 = target[:3, 3]
-        r = target[:3, :3]
-        p05 = p06 - d6 * r[:, 2]
-        radius = math.hypot(p05[0], p05[1])
+        (r00, r01, r02, px), (r10, r11, r12, py), (r20, r21, r22, pz) = target[:3].tolist()
+        wx, wy = px - d6 * r02, py - d6 * r12
+        radius = math.hypot(wx, wy)
         if radius < abs(d4):
-            raise IKError(f"wrist centre {p05.round(4).tolist()} lies within {d4} m of the base z axis "
+            raise IKError(f"wrist centre ({wx:.4f}, {wy:.4f}) lies within {d4} m of the base z axis "
                           "(the shoulder cannot reach it); move the target away from the base axis")
-        psi = math.atan2(p05[1], p05[0])
+        psi = math.atan2(wy, wx)
         phi = math.acos(d4 / radius)
-        theta1 = np.repeat([psi + phi + math.pi / 2, psi - phi + math.pi / 2], 2)
-        s1, c1 = np.sin(theta1), np.cos(theta1)
-        cos5 = (p06[0] * s1 - p06[1] * c1 - d4) / d6
-        wrist_ok = np.abs(cos5) <= 1.0 + 1e-9
-        if not wrist_ok.any():
-            raise IKError(f"tool0 target {p06.round(4).tolist()} with this orientation is out of the wrist's "
-                          "reach; move the target or change its orientation")
-        theta5 = np.arccos(np.clip(cos5, -1.0, 1.0)) * np.array([1.0, -1.0, 1.0, -1.0])
-        s5 = np.sin(theta5)
-        # At the wrist singularity (sin theta5 = 0) theta6 is free: keep 0.
-        safe_s5 = np.where(np.abs(s5) < 1e-9, 1.0, s5)
-        theta6 = np.where(np.abs(s5) < 1e-9, 0.0,
-                          np.arctan2((-r[0, 1] * s1 + r[1, 1] * c1) / safe_s5, (r[0, 0] * s1 - r[1, 0] * c1) / safe_s5))
-        t01 = _dh_batch(theta1, d1, 0.0, UR5_ALPHA[0])
-        t46 = _dh_batch(theta5, d5, 0.0, UR5_ALPHA[4]) @ _dh_batch(theta6, d6, 0.0, UR5_ALPHA[5])
-        t14 = _inv_batch(t01) @ target @ _inv_batch(t46)
-        # Joints 2-4 are parallel to z1: the shoulder-elbow-wrist chain is planar in x1-y1.
-        p14x, p14y = t14[:, 0, 3], t14[:, 1, 3]
-        reach = np.hypot(p14x, p14y)
-        cos3 = (reach * reach - a2 * a2 - a3 * a3) / (2.0 * a2 * a3)
-        elbow_ok = wrist_ok & (np.abs(cos3) <= 1.0 + 1e-9)
-        if not elbow_ok.any():
-            raise IKError(f"tool0 target {p06.round(4).tolist()} is out of reach: shoulder-to-wrist distance "
-                          f"{reach[wrist_ok].min():.3f} m exceeds the arm's {abs(a2) + abs(a3):.3f} m; move the "
-                          "target closer to the base")
-        theta3 = np.concatenate([np.arccos(np.clip(cos3, -1.0, 1.0)), -np.arccos(np.clip(cos3, -1.0, 1.0))])
-        ok = np.concatenate([elbow_ok, elbow_ok])
-        rep = np.tile(np.arange(4), 2)
-        theta2 = np.arctan2(p14y[rep], p14x[rep]) - np.arctan2(a3 * np.sin(theta3), a2 + a3 * np.cos(theta3))
-        # R14 = Rz(theta2 + theta3 + theta4) up to the fixed alpha4 twist: its first column gives the sum.
-        theta234 = np.arctan2(t14[rep, 1, 0], t14[rep, 0, 0])
-        theta4 = theta234 - theta2 - theta3
-        q = np.stack([theta1[rep], theta2, theta3, theta4, theta5[rep], theta6[rep]], axis=1)[ok]
+        solutions: list[list[float]] = []
+        wrist_reachable, shortest_reach = False, None
+        for theta1 in (psi + phi + math.pi / 2, psi - phi + math.pi / 2):
+            s1, c1 = math.sin(theta1), math.cos(theta1)
+            cos5 = (px * s1 - py * c1 - d4) / d6
+            if abs(cos5) > 1.0 + 1e-9:
+                continue
+            wrist_reachable = True
+            acos5 = math.acos(max(-1.0, min(1.0, cos5)))
+            for theta5 in (acos5, -acos5):
+                s5, c5 = math.sin(theta5), math.cos(theta5)
+                # At the wrist singularity (sin theta5 = 0) theta6 is free: keep 0.
+                theta6 = 0.0 if abs(s5) < 1e-9 else math.atan2((-r01 * s1 + r11 * c1) / s5, (r00 * s1 - r10 * c1) / s5)
+                s6, c6 = math.sin(theta6), math.cos(theta6)
+                # R46 = R45 Rz(theta6) and p46 of DH frames 4 -> 6, written out.
+                m = ((c5 * c6, -c5 * s6, -s5), (s5 * c6, -s5 * s6, c5), (-s6, -c6, 0.0))
+                p46 = (-d6 * s5, d6 * c5, d5)
+                # Frame 4 in base: R04 = R06 R46^T, p04 = p06 - R04 p46.
+                r04 = [[r00 * m[k][0] + r01 * m[k][1] + r02 * m[k][2] for k in range(3)],
+                       [r10 * m[k][0] + r11 * m[k][1] + r12 * m[k][2] for k in range(3)],
+                       [r20 * m[k][0] + r21 * m[k][1] + r22 * m[k][2] for k in range(3)]]
+                x4 = px - (r04[0][0] * p46[0] + r04[0][1] * p46[1] + r04[0][2] * p46[2])
+                y4 = py - (r04[1][0] * p46[0] + r04[1][1] * p46[1] + r04[1][2] * p46[2])
+                z4 = pz - (r04[2][0] * p46[0] + r04[2][1] * p46[1] + r04[2][2] * p46[2]) - d1
+                # Into frame 1 (R01 = [[c1, 0, s1], [s1, 0, -c1], [0, 1, 0]]): joints 2-4 are
+                # parallel to z1, so the shoulder-elbow-wrist chain is planar in x1-y1.
+                p14x, p14y = c1 * x4 + s1 * y4, z4
+                reach = math.hypot(p14x, p14y)
+                cos3 = (reach * reach - a2 * a2 - a3 * a3) / (2.0 * a2 * a3)
+                if abs(cos3) > 1.0 + 1e-9:
+                    shortest_reach = reach if shortest_reach is None else min(shortest_reach, reach)
+                    continue
+                # First column of R14 = R01^T R04[:, 0] gives theta2 + theta3 + theta4.
+                theta234 = math.atan2(r04[2][0], c1 * r04[0][0] + s1 * r04[1][0])
+                acos3 = math.acos(max(-1.0, min(1.0, cos3)))
+                for theta3 in (acos3, -acos3):
+                    theta2 = math.atan2(p14y, p14x) - math.atan2(a3 * math.sin(theta3), a2 + a3 * math.cos(theta3))
+                    solutions.append([theta1, theta2, theta3, theta234 - theta2 - theta3, theta5, theta6])
+        if not solutions:
+            if not wrist_reachable:
+                raise IKError(f"tool0 target ({px:.4f}, {py:.4f}, {pz:.4f}) with this orientation is out of the "
+                              "wrist's reach; move the target or change its orientation")
+            raise IKError(f"tool0 target ({px:.4f}, {py:.4f}, {pz:.4f}) is out of reach: shoulder-to-wrist distance "
+                          f"{shortest_reach:.3f} m exceeds the arm's {abs(a2) + abs(a3):.3f} m; move the target "
+                          "closer to the base")
+        q = np.array(solutions)
         return np.arctan2(np.sin(q), np.cos(q))
 
     def tool0_from_tcp(self, position: Sequence[float], rotation: np.ndarray) -> np.ndarray:
