@@ -101,7 +101,7 @@ def start_node(node_processes, *params, params_file=None):
     return node_processes.start(node_processes.executable("heightmap_node"), *args)
 
 
-@pytest.mark.parametrize("with_params_file", [False, True])
+@pytest.mark.parametrize("with_params_file", [False, pytest.param(True, marks=pytest.mark.slow)])
 def test_good_frame_gives_the_library_heightmap(node_processes, rclpy_node, with_params_file):
     # With the graph's parameter file (sim time switched off: no /clock here) or bare defaults.
     if with_params_file:
@@ -214,3 +214,26 @@ def test_fuzz_10000_malformed_messages_are_rejected_and_good_frames_still_work(n
     assert msg_to_heightmap(msg).stamp_ns >= 9_000_000_000
     assert spin_until(rclpy_node, lambda: feed.count("heightmaps") > heightmaps, 10)
     assert elapsed < 60, f"fuzzing took {elapsed:.0f} s"
+
+
+@pytest.mark.slow
+def test_parameters_are_validated_and_applied_at_run_time(node_processes, rclpy_node):
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    from conftest import wait_for_future
+
+    start_node(node_processes)
+    feed = CameraFeed(rclpy_node)
+    assert feed.wait_for_node(), "heightmap_node did not come up"
+    client = AsyncParameterClient(rclpy_node, "heightmap_node")
+    assert client.wait_for_services(timeout_sec=20.0)
+    bad = wait_for_future(rclpy_node, client.set_parameters([Parameter("camera_pose", value=[0.0] * 7)]))
+    assert not bad.results[0].successful and "quaternion" in bad.results[0].reason
+    bad = wait_for_future(rclpy_node, client.set_parameters([Parameter("workspace", value=[1.0, 0.0, 0.0, 1.0, 0.0, 1.0])]))
+    assert not bad.results[0].successful and "increasing" in bad.results[0].reason
+    good = wait_for_future(rclpy_node, client.set_parameters([Parameter("heightmap_resolution", value=0.004)]))
+    assert good.results[0].successful
+    rng = np.random.default_rng(3)
+    frame = render(CELL.camera, random_boxes(CELL.workspace, 5, rng), rng)
+    data = msg_to_heightmap(feed.feed_until_heightmap(frame, 1_000_000_000))
+    assert data.height.shape == (112, 112) and data.resolution == 0.004
