@@ -12,7 +12,7 @@ with that reason and carry on.
 """
 from __future__ import annotations
 
-import array
+import array as pyarray
 import sys
 from typing import Any
 
@@ -75,12 +75,12 @@ def image_to_numpy(msg: Image) -> np.ndarray:
     return pixels.reshape(shape)
 
 
-def numpy_to_image(array_: np.ndarray, encoding: str, header: Header | None = None) -> Image:
+def numpy_to_image(array: np.ndarray, encoding: str, header: Header | None = None) -> Image:
     """HxW or HxWxC array -> sensor_msgs/Image (unpadded rows, native byte order)."""
     if encoding not in ENCODINGS:
         raise ValueError(f"unsupported image encoding {encoding!r}; expected one of {', '.join(ENCODINGS)}")
     dtype, channels = ENCODINGS[encoding]
-    pixels = np.asarray(array_)
+    pixels = np.asarray(array)
     expected_ndim = 2 if channels == 1 else 3
     if pixels.ndim != expected_ndim or (channels > 1 and pixels.shape[2] != channels):
         raise ValueError(f"{encoding} needs an HxW{'' if channels == 1 else f'x{channels}'} array, got shape {pixels.shape}")
@@ -95,7 +95,7 @@ def numpy_to_image(array_: np.ndarray, encoding: str, header: Header | None = No
     msg.encoding = encoding
     msg.is_bigendian = _NATIVE_BIG_ENDIAN
     msg.step = msg.width * channels * dtype.itemsize
-    data = array.array("B")
+    data = pyarray.array("B")
     data.frombytes(memoryview(np.ascontiguousarray(pixels)).cast("B"))
     msg.data = data
     return msg
