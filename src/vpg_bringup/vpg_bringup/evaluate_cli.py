@@ -42,6 +42,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--max-no-change", type=int, default=10)
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.add_argument("--graph-log", type=pathlib.Path, help="write the nodes' output to this file")
+    parser.add_argument("--inprocess", action="store_true",
+                        help="run the same libraries in this process instead of through the node graph (faster)")
     return parser
 
 
@@ -136,6 +138,8 @@ def main(argv: list[str] | None = None) -> int:
     except FileNotFoundError as error:
         print(f"vpg evaluate: {error}", file=sys.stderr)
         return 2
+    if args.inprocess:
+        return _main_inprocess(args, scenarios)
     from vpg_bringup.graph_client import GraphClient, GraphUnavailable
     from vpg_bringup.graph_process import launched_graph
 
@@ -157,6 +161,23 @@ def main(argv: list[str] | None = None) -> int:
     summary = write_reports(args.out, args.method, records, {
         "weights": str(args.weights) if args.weights else "shipped default", "seed": args.seed,
         "runs_per_scenario": args.runs})
+    print(markdown_table((args.method, scenario_metrics(n, r)) for n, r in records.items()), file=sys.stderr)
+    print(f"reports in {args.out}/evaluation.{{json,md,png}}", file=sys.stderr)
+    if args.json:
+        print(json.dumps({"method": summary["method"], "scenarios": summary["scenarios"]}))
+    return 0
+
+
+def _main_inprocess(args, scenarios) -> int:
+    from vpg_bringup.inprocess_evaluate import evaluate_inprocess
+    from vpg_policy.checkpoint import CheckpointError
+    try:
+        records, weights = evaluate_inprocess(args, scenarios)
+    except (FileNotFoundError, ValueError, CheckpointError) as error:
+        print(f"vpg evaluate: {error}", file=sys.stderr)
+        return 2
+    summary = write_reports(args.out, args.method, records, {
+        "weights": weights, "seed": args.seed, "runs_per_scenario": args.runs, "path": "inprocess"})
     print(markdown_table((args.method, scenario_metrics(n, r)) for n, r in records.items()), file=sys.stderr)
     print(f"reports in {args.out}/evaluation.{{json,md,png}}", file=sys.stderr)
     if args.json:

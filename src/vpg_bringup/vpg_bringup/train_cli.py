@@ -28,6 +28,21 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/train"))
     parser.add_argument("--record", metavar="NAME", help="also record the training run to bags/NAME.mcap")
     parser.add_argument("--graph-log", type=pathlib.Path, help="write the nodes' output to this file")
+    parser.add_argument("--inprocess", action="store_true",
+                        help="run the same libraries in this process instead of through the node graph (faster)")
+    parser.add_argument("--minutes", type=float, help="--inprocess: stop (and save) after this wall-clock time")
+    parser.add_argument("--checkpoint-every", type=int, default=100,
+                        help="--inprocess: save <out>/checkpoints/latest.pt every this many iterations")
+    parser.add_argument("--threads", type=int, default=2, help="--inprocess/--bags: torch CPU threads")
+    parser.add_argument("--learning-rate", type=float, help="--inprocess/--bags: override config/policy.yaml")
+    parser.add_argument("--object-mask", action=argparse.BooleanOptionalAction, default=None,
+                        help="--inprocess/--bags: act only at or near objects (default: config/policy.yaml)")
+    parser.add_argument("--bags", type=pathlib.Path, nargs="+", metavar="BAG",
+                        help="train offline on the transitions recorded in these MCAP bags")
+    parser.add_argument("--weights", type=pathlib.Path, help="--bags: start from this checkpoint")
+    parser.add_argument("--epochs", type=int, default=3, help="--bags: passes over the training part")
+    parser.add_argument("--holdout", type=float, default=0.25,
+                        help="--bags: fraction of each bag's transitions (its last ones) held back for testing")
     return parser
 
 
@@ -76,6 +91,12 @@ def plot_training(rows: list[dict], path: pathlib.Path, window: int = 200) -> No
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.bags:
+        from vpg_bringup.offline_train import train_offline
+        return train_offline(args)
+    if args.inprocess:
+        from vpg_bringup.inprocess_train import train_inprocess
+        return train_inprocess(args)
     from vpg_bringup.graph_client import GraphClient, GraphUnavailable
     from vpg_bringup.graph_process import launched_graph
     from vpg_bringup.run_loop import run_episode

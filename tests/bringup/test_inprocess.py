@@ -1,0 +1,107 @@
+"""The in-process training / evaluation path: the libraries wired without ROS, end to end."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from vpg_bringup.episode import GRASP, PUSH
+from vpg_bringup.inprocess_cell import CellAction, InProcessCell
+from vpg_bringup.inprocess_loop import InProcessPolicy, make_policy_config, run_episode
+
+
+@pytest.fixture(scope="module")
+def cell():
+    with InProcessCell() as c:
+        yield c
+
+
+@pytest.mark.slow
+def test_grasp_on_a_lone_block_succeeds_and_clears_the_table(cell):
+    assert cell.reset(1, "", 1) == 1  # seed 1: a block the RG2 holds all the way to the bin
+    hm = cell.observe()
+    rows, cols = np.nonzero(hm.height > 0.01)
+    step = cell.step(CellAction(GRASP, int(rows.mean()), int(cols.mean()), 0, 0.0))
+    assert step.ok, step.message
+    assert step.grasp_success and step.change_detected and step.reward == 1.0
+    assert step.objects_left == 0
+    assert step.after.stamp_ns > step.before.stamp_ns
+    # The executor's record of the step, stamped with the two heightmaps.
+    assert step.transition.heightmap_before_stamp_s == pytest.approx(step.before.stamp_ns * 1e-9)
+    assert step.after.height.max() < 0.01
+
+
+@pytest.mark.slow
+def test_push_on_an_empty_table_changes_nothing(cell):
+    cell.reset(0, "", 0)
+    step = cell.step(CellAction(PUSH, 112, 112, 0, 0.0))
+    assert step.ok, step.message
+    assert not step.change_detected and step.reward == 0.0
+
+
+@pytest.mark.slow
+def test_same_seed_gives_the_same_transitions(cell):
+    """Physics, rendering and the seeded network are deterministic: a repeated run is identical."""
+    def run():
+        policy = InProcessPolicy(make_policy_config("vpg", 3, {"device": "cpu", "use_object_mask": True}))
+        steps = []
+        run_episode(cell, policy, "t", 2, "", 5, explore=True, train=True, reset_weights=False, max_actions=2,
+                    on_step=lambda rec, out, step, choice: steps.append(
+                        (choice.primitive, choice.row, choice.col, choice.rotation, step.grasp_success,
+                         step.change_detected, step.reward, float(step.before.height.sum()))))
+        return steps, policy.trainer.iteration
+
+    first, second = run(), run()
+    assert first[1] == len(first[0]) > 0
+    assert first == second
+
+
+def _train(tmp_path, iterations, *extra):
+    from vpg_bringup.train_cli import main
+    return main(["--inprocess", "--iterations", str(iterations), "--objects", "2", "--out", str(tmp_path),
+                 "--object-mask", "--checkpoint-every", "1", *extra])
+
+
+@pytest.mark.slow
+def test_train_writes_log_curve_checkpoint_and_resumes(tmp_path):
+    assert _train(tmp_path, 2) == 0
+    rows = [json.loads(line) for line in (tmp_path / "train_log.jsonl").read_text().splitlines()]
+    assert [r["iteration"] for r in rows] == [1, 2]
+    assert (tmp_path / "train_curve.png").stat().st_size > 1000
+    assert _train(tmp_path, 3) == 0  # picks up at iteration 2 from checkpoints/latest.pt
+    rows = [json.loads(line) for line in (tmp_path / "train_log.jsonl").read_text().splitlines()]
+    assert [r["iteration"] for r in rows] == [1, 2, 3]
+    assert rows[2]["episode"] > rows[1]["episode"]  # a resumed run starts a new scene
+    assert all(math.isfinite(r["td_loss"]) for r in rows)
+    from vpg_policy.checkpoint import read_checkpoint
+    assert read_checkpoint(tmp_path / "checkpoints" / "latest.pt")["iteration"] == 3
+
+
+@pytest.mark.slow
+def test_evaluate_inprocess_reports_the_paper_metrics(tmp_path, capsys):
+    from vpg_bringup.evaluate_cli import main
+    from vpg_bringup.inprocess_train import export_weights
+    assert _train(tmp_path / "train", 1) == 0
+    weights = export_weights(tmp_path / "train" / "checkpoints" / "latest.pt", tmp_path / "w.pt")
+    assert weights.stat().st_size < 1_000_000  # no replay in shipped weights
+    assert main(["--inprocess", "--weights", str(weights), "--random", "1", "--runs", "1",
+                 "--max-no-change", "1", "--out", str(tmp_path / "eval"), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    metrics = summary["scenarios"]["random-1"]
+    assert metrics["runs"] == 1 and metrics["actions"] >= 1
+    assert (tmp_path / "eval" / "evaluation.md").is_file()
+
+
+def test_evaluate_inprocess_says_when_weights_are_missing(tmp_path, capsys):
+    from vpg_bringup.evaluate_cli import main
+    assert main(["--inprocess", "--weights", str(tmp_path / "none.pt"), "--random", "1"]) == 2
+    assert "does not exist" in capsys.readouterr().err
+
+
+def test_evaluate_inprocess_refuses_a_checkpoint_of_another_method(tmp_path, capsys):
+    from vpg_bringup.evaluate_cli import main
+    from vpg_policy.checkpoint import save_checkpoint
+    from vpg_policy.trainer import Trainer
+    path = save_checkpoint(Trainer(make_policy_config("grasping-only", 0, {"device": "cpu"})), tmp_path / "g.pt")
+    assert main(["--inprocess", "--weights", str(path), "--method", "vpg", "--random", "1"]) == 2
+    assert "grasping_only policy" in capsys.readouterr().err
