@@ -27,7 +27,7 @@ SENSOR_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
 @pytest.fixture
 def sim_node(node_processes):
     proc = node_processes.start(node_processes.executable("sim_node"), "--ros-args",
-                                "--params-file", CONFIG / "sim_cell.yaml", "-p", "default_num_objects:=4")
+                                "--params-file", CONFIG / "sim_cell.yaml", "-p", "sim_node:default_num_objects:=4")
     yield proc
     assert proc.poll() is None, f"sim_node died: {proc.stdout.read() if proc.stdout else ''}"
 

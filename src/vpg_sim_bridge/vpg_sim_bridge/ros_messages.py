@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Pose
 from sensor_msgs.msg import CameraInfo, JointState
 from std_msgs.msg import Header
@@ -71,3 +72,10 @@ def scene_state(stamp: Time, states, count: int) -> SceneState:
         msg.objects.append(ObjectState(name=s.name, mesh=s.mesh, color=[float(c) for c in s.color_rgb],
                                        pose=pose, in_workspace=bool(s.in_workspace)))
     return msg
+
+
+def diagnostics(stamp: Time, name: str, values: dict) -> DiagnosticArray:
+    """One OK status of ``name`` with ``values`` as key-value pairs."""
+    status = DiagnosticStatus(level=DiagnosticStatus.OK, name=name, message="running", hardware_id="pybullet",
+                              values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+    return DiagnosticArray(header=header(stamp, ""), status=[status])

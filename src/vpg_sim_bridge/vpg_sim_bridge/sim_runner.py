@@ -64,6 +64,16 @@ class SimRunner:
                            for name in ("clock", "joint_state", "camera", "scene_state")}
         self.resync()
 
+    def set_real_time_factor(self, factor: float) -> None:
+        """Change the pacing (>= 0, 0 = unlimited) from now on."""
+        self.settings = dataclasses.replace(self.settings, real_time_factor=float(factor))
+        self.resync()
+
+    def measured_factor(self) -> float:
+        """Simulated seconds per wall second since the last resync."""
+        wall = self._monotonic() - self._wall0
+        return (self.cell.sim_time_s - self._sim0) / wall if wall > 0 else 0.0
+
     def resync(self) -> None:
         """Restart pacing from now (after a reset or a pause, so the loop does not race to catch up)."""
         self._wall0 = self._monotonic()
