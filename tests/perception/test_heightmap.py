@@ -100,21 +100,29 @@ def test_nan_inf_negative_depth_are_no_return():
     assert np.array_equal(ours[0], clean[0]) and np.array_equal(ours[1], clean[1])
 
 
+def base_point(u, v, d):
+    return (POSE @ np.array([(u - K[0, 2]) * d / K[0, 0], (v - K[1, 2]) * d / K[1, 1], d, 1.0]))[:3]
+
+
 def test_highest_point_of_a_cell_wins_with_its_colour():
-    _, _, base = single_point_frame([-0.5, 0.0, 0.0])
-    u, v, _ = pixel_of(base)
-    u, v = int(round(u)), int(round(v))
-    depth = np.zeros((480, 640), np.float32)
-    color = np.zeros((480, 640, 3), np.uint8)
-    # Two neighbouring pixels that share a 2 mm cell at table depth; the nearer one is higher.
-    depth[v, u], color[v, u] = 0.70, (255, 0, 0)
-    depth[v, u + 1], color[v, u + 1] = 0.69, (0, 0, 255)
-    color_hm, height_hm = compute_heightmap(color, depth, K, POSE, LIMITS, RES)
-    cells = np.argwhere(height_hm > 0)
-    colours = {tuple(color_hm[r, c]) for r, c in np.argwhere(color_hm.any(axis=2))}
-    if len(np.argwhere(color_hm.any(axis=2))) == 1:
-        assert colours == {(0, 0, 255)}
-        assert height_hm[tuple(cells[0])] == pytest.approx(0.7 - 0.69 + 0.0001, abs=1e-6)
+    # Two neighbouring pixels that share a 2 mm cell: one on the table, one 1 cm higher; the
+    # higher one wins whether it comes first or second in the image.
+    v = 200
+    for first_depth, second_depth in ((0.70, 0.69), (0.69, 0.70)):
+        for u in range(330, 400):
+            a, b = base_point(u, v, first_depth), base_point(u + 1, v, second_depth)
+            cell = CELL.workspace.xy_to_pixel(a[0], a[1], RES)
+            if cell == CELL.workspace.xy_to_pixel(b[0], b[1], RES):
+                break
+        high = a if first_depth < second_depth else b
+        depth = np.zeros((480, 640), np.float32)
+        color = np.zeros((480, 640, 3), np.uint8)
+        depth[v, u], color[v, u] = first_depth, (255, 0, 0) if first_depth > second_depth else (0, 0, 255)
+        depth[v, u + 1], color[v, u + 1] = second_depth, (255, 0, 0) if second_depth > first_depth else (0, 0, 255)
+        color_hm, height_hm = compute_heightmap(color, depth, K, POSE, LIMITS, RES)
+        assert np.count_nonzero(color_hm.any(axis=2)) == 1
+        assert tuple(color_hm[cell]) == (0, 0, 255)
+        assert height_hm[cell] == pytest.approx(float(high[2]) - LIMITS[2, 0], abs=1e-6)
 
 
 def test_16uc1_and_32fc1_give_the_same_heightmap():
