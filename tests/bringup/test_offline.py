@@ -1,0 +1,84 @@
+"""Offline training from bags: transitions rebuilt by heightmap stamp, split in time, scored."""
+import argparse
+import json
+import math
+import pathlib
+
+import numpy as np
+import pytest
+
+from vpg_bringup.offline_bags import BagSample, load_bag, split_holdout
+from vpg_bringup.offline_train import roc_auc
+
+
+def test_roc_auc_ranks_outcomes():
+    assert roc_auc([0.9, 0.8, 0.1], [True, True, False]) == 1.0
+    assert roc_auc([0.1, 0.2, 0.9], [True, True, False]) == 0.0
+    assert roc_auc([0.5, 0.5], [True, False]) == 0.5  # ties count half
+    assert math.isnan(roc_auc([0.3, 0.4], [True, True]))
+
+
+def test_holdout_is_the_end_of_each_bag():
+    samples = [BagSample("b", i, None) for i in range(8)]
+    train, held = split_holdout(samples, 0.25)
+    assert [s.index for s in train] == list(range(6)) and [s.index for s in held] == [6, 7]
+    with pytest.raises(ValueError, match="holdout"):
+        split_holdout(samples, 1.0)
+
+
+@pytest.fixture(scope="module")
+def recorded_bag(tmp_path_factory):
+    """Three actions of an in-process run recorded as the executor records a graph run."""
+    from vpg_bringup.inprocess_cell import InProcessCell
+    from vpg_bringup.inprocess_loop import InProcessPolicy, make_policy_config, run_episode
+    from vpg_bringup.inprocess_recording import InProcessRecorder
+    path = tmp_path_factory.mktemp("bags") / "run.mcap"
+    recorder = InProcessRecorder(path)
+    steps = []
+
+    def on_step(record, outcome, step, choice):
+        recorder.write_step(step, choice)
+        steps.append((step, choice))
+
+    with InProcessCell() as cell:
+        policy = InProcessPolicy(make_policy_config("vpg", 0, {"device": "cpu", "use_object_mask": True}))
+        run_episode(cell, policy, "rec", 3, "", 2, explore=True, train=False, reset_weights=False, max_actions=3,
+                    on_step=on_step)
+    recorder.close()
+    return path, steps
+
+
+@pytest.mark.slow
+def test_bag_transitions_carry_the_recorded_heightmaps(recorded_bag):
+    path, steps = recorded_bag
+    loaded = load_bag(path)
+    assert loaded.missing == 0 and loaded.transitions == len(steps) == len(loaded.samples)
+    for sample, (step, choice) in zip(loaded.samples, steps):
+        t = sample.transition
+        assert (t.primitive, t.row, t.col, t.rotation) == (choice.primitive, choice.row, choice.col, choice.rotation)
+        assert (t.grasp_success, t.change_detected, t.reward) == (step.grasp_success, step.change_detected, step.reward)
+        np.testing.assert_array_equal(t.color_hm, step.before.color)
+        np.testing.assert_array_equal(t.height_hm, step.before.height)
+        np.testing.assert_array_equal(t.next_height_hm, step.after.height)
+
+
+@pytest.mark.slow
+def test_offline_training_scores_before_and_after(recorded_bag, tmp_path):
+    from vpg_bringup.train_cli import main
+    path, steps = recorded_bag
+    assert main(["--bags", str(path), "--holdout", "0.34", "--epochs", "1", "--object-mask",
+                 "--out", str(tmp_path)]) == 0
+    summary = json.loads((tmp_path / "offline_metrics.json").read_text())
+    assert summary["train_transitions"] == 2 and summary["held_out_transitions"] == 1
+    assert summary["train_steps"] == 2
+    for key in ("held_out_before", "held_out_after"):
+        assert summary[key]["samples"] == 1 and math.isfinite(summary[key]["td_huber_loss"])
+    from vpg_policy.checkpoint import read_checkpoint
+    payload = read_checkpoint(tmp_path / "checkpoints" / "latest.pt")
+    assert payload["iteration"] == 2 and payload["replay"] is None
+
+
+def test_missing_bag_is_reported(tmp_path, capsys):
+    from vpg_bringup.train_cli import main
+    assert main(["--bags", str(tmp_path / "nope.mcap"), "--out", str(tmp_path)]) == 2
+    assert "does not exist" in capsys.readouterr().err
