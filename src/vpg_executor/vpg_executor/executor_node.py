@@ -8,6 +8,7 @@ import pathlib
 import threading
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
@@ -71,6 +72,8 @@ class ExecutorNode(Node):
         self.action_server = ActionServer(self, ExecutePrimitive, "/vpg/execute", self.execute_callback,
                                           goal_callback=self.goal_callback, cancel_callback=self.cancel_callback,
                                           callback_group=self.group)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_timer(1.0, self.diagnostics_callback, callback_group=self.group)
         self.stop_event = threading.Event()
         self.loop_thread = None
         if values["autonomous"]:
@@ -101,6 +104,19 @@ class ExecutorNode(Node):
                 return SetParametersResult(successful=False, reason=str(error))
             self.backend.config = self.runner.config = self.config
         return SetParametersResult(successful=True)
+
+    def diagnostics_callback(self) -> None:
+        runner = self.runner
+        values = {"steps": runner.steps, "failures": runner.failures, "busy": runner.busy.locked(),
+                  "joint_states": self.backend.has_state()}
+        if self.recording is not None:
+            values["recorder_dropped"] = self.recording.recorder.stats.total_dropped
+        status = DiagnosticStatus(level=DiagnosticStatus.OK if runner.last_ok else DiagnosticStatus.WARN, name="executor_node",
+                                  message=runner.last_message, hardware_id="ur5_rg2",
+                                  values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.diagnostics_pub.publish(msg)
 
     def goal_callback(self, goal_request) -> GoalResponse:
         if self.runner.busy.locked():

@@ -143,6 +143,8 @@ class McapRecorder:
         self._queue_bytes_limit = queue_bytes
         self._queued_bytes = 0
         self._lock = threading.Lock()
+        # The mcap Writer is not thread-safe: registrations (callers) and writes (thread) share it.
+        self._writer_lock = threading.Lock()
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
         self._topic_types: dict[str, str] = {}
@@ -159,15 +161,17 @@ class McapRecorder:
         with self._lock:
             if topic in self._channels:
                 return
-            if type_name not in self._schemas:
-                definition = message_definition(type_name)
-                self._typestore.register(get_types_from_msg(definition, type_name))
-                self._schemas[type_name] = self._writer.register_schema(
-                    name=type_name, encoding="ros2msg", data=definition.encode())
+            with self._writer_lock:
+                if type_name not in self._schemas:
+                    definition = message_definition(type_name)
+                    self._typestore.register(get_types_from_msg(definition, type_name))
+                    self._schemas[type_name] = self._writer.register_schema(
+                        name=type_name, encoding="ros2msg", data=definition.encode())
+                channel = self._writer.register_channel(
+                    topic=topic, message_encoding="cdr", schema_id=self._schemas[type_name],
+                    metadata={"offered_qos_profiles": qos_yaml or qos_profiles_yaml()})
             self._topic_types[topic] = type_name
-            self._channels[topic] = self._writer.register_channel(
-                topic=topic, message_encoding="cdr", schema_id=self._schemas[type_name],
-                metadata={"offered_qos_profiles": qos_yaml or qos_profiles_yaml()})
+            self._channels[topic] = channel
 
     @property
     def topics(self) -> list[str]:
@@ -209,16 +213,19 @@ class McapRecorder:
                     self._queued_bytes -= len(data)
                     channel = self._channels[topic]
                 try:
-                    data = self._exact_cdr(self._topic_types[topic], data)
+                    with self._writer_lock:
+                        data = self._exact_cdr(self._topic_types[topic], data)
+                        self._writer.add_message(channel_id=channel, log_time=log_time, data=data,
+                                                 publish_time=publish_time)
                 except Exception as error:  # a malformed payload must not stop the recording
                     LOG.warning("dropping a message on %s that is not valid CDR: %s", topic, error)
                     self.stats.dropped[topic] += 1
                     continue
-                self._writer.add_message(channel_id=channel, log_time=log_time, data=data, publish_time=publish_time)
                 self.stats.written[topic] += 1
                 pending = True
             if pending and time.monotonic() - last_flush >= self._flush_interval_s:
-                self._writer.flush()
+                with self._writer_lock:
+                    self._writer.flush()
                 last_flush, pending = time.monotonic(), False
 
     def _exact_cdr(self, type_name: str, data: bytes) -> bytes:
@@ -235,7 +242,8 @@ class McapRecorder:
         self._closed = True
         self._queue.put(StopIteration)
         self._thread.join()
-        self._writer.finish()
+        with self._writer_lock:
+            self._writer.finish()
         self._file.close()
         if self.stats.total_dropped:
             LOG.warning("recorder dropped %d messages on overload: %s", self.stats.total_dropped, dict(self.stats.dropped))

@@ -57,6 +57,8 @@ class StepRunner:
         self._heightmap_cv = threading.Condition()
         self._heightmap = None
         self.log = node.get_logger()
+        # For /diagnostics: steps run, steps that failed, the last outcome's message.
+        self.steps, self.failures, self.last_message, self.last_ok = 0, 0, "idle", True
 
     def heightmap_callback(self, msg) -> None:
         with self._heightmap_cv:
@@ -86,6 +88,13 @@ class StepRunner:
         return float(x), float(y), float(top)
 
     def run_step(self, action: Action, on_phase, should_stop) -> StepOutcome:
+        outcome = self._run_step(action, on_phase, should_stop)
+        self.steps += 1
+        self.failures += 0 if outcome.success else 1
+        self.last_message, self.last_ok = outcome.message, outcome.success
+        return outcome
+
+    def _run_step(self, action: Action, on_phase, should_stop) -> StepOutcome:
         before_msg = self.wait_heightmap(-1, self.heightmap_timeout_s)
         if before_msg is None:
             return StepOutcome(False, f"no /vpg/heightmap within {self.heightmap_timeout_s} s; is heightmap_node running?")
