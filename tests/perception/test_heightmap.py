@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from vpg_perception.cell_config import CameraModel, Workspace, load_cell_config, pose_to_matrix
+from vpg_perception.cell_config import CameraModel, Workspace, load_cell_config
 from vpg_perception.heightmap import HeightmapProjector, compute_heightmap, depth_mm_to_m
 from vpg_perception.heightmap_reference import get_heightmap
 from vpg_perception.synthetic_scene import random_boxes, render

@@ -43,7 +43,8 @@ class CameraFeed:
                      for name, topic in TOPICS.items()}
         self.heightmaps, self.viewer = [], {"color": [], "height": []}
         self.diagnostics = {}
-        latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
         node.create_subscription(Heightmap, "/vpg/heightmap", self.heightmaps.append, latest)
         node.create_subscription(Image, "/vpg/heightmap/color", self.viewer["color"].append, 5)
         node.create_subscription(Image, "/vpg/heightmap/height", self.viewer["height"].append, 5)
@@ -229,7 +230,8 @@ def test_parameters_are_validated_and_applied_at_run_time(node_processes, rclpy_
     assert client.wait_for_services(timeout_sec=20.0)
     bad = wait_for_future(rclpy_node, client.set_parameters([Parameter("camera_pose", value=[0.0] * 7)]))
     assert not bad.results[0].successful and "quaternion" in bad.results[0].reason
-    bad = wait_for_future(rclpy_node, client.set_parameters([Parameter("workspace", value=[1.0, 0.0, 0.0, 1.0, 0.0, 1.0])]))
+    flipped = Parameter("workspace", value=[1.0, 0.0, 0.0, 1.0, 0.0, 1.0])
+    bad = wait_for_future(rclpy_node, client.set_parameters([flipped]))
     assert not bad.results[0].successful and "increasing" in bad.results[0].reason
     good = wait_for_future(rclpy_node, client.set_parameters([Parameter("heightmap_resolution", value=0.004)]))
     assert good.results[0].successful

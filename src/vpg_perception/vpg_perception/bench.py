@@ -109,7 +109,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        print(f"heightmap {summary['image']} -> {summary['grid']}, {args.frames} frames, core {pinned}, {summary['cpu']}")
+        print(f"heightmap {summary['image']} -> {summary['grid']}, {args.frames} frames, "
+              f"core {pinned}, {summary['cpu']}")
         print(f"  compute_heightmap   median {lib_ms:8.3f} ms  (min {summary['library_min_ms']:.3f}, "
               f"p10 {summary['library_p10_ms']:.3f}, "
               f"p90 {summary['library_p90_ms']:.3f}; {len(library)} runs)")

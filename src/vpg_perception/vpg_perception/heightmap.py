@@ -29,7 +29,8 @@ import numpy as np
 
 from .cell_config import Workspace
 
-__all__ = ["compute_heightmap", "HeightmapProjector", "HeightmapData", "depth_mm_to_m", "workspace_limits", "grid_shape"]
+__all__ = ["compute_heightmap", "HeightmapProjector", "HeightmapData", "depth_mm_to_m", "workspace_limits",
+           "grid_shape"]
 
 # 16UC1 depth (RealSense, our sim) is millimetres; 0 means "no return".
 DEPTH_MM_TO_M = np.float32(0.001)

@@ -51,7 +51,9 @@ class HeightmapNode(Node):
                                  lambda msg: self.camera_info_callback(msg, "color_info"), sensor_qos)
         self.create_subscription(CameraInfo, f"{CAMERA}/aligned_depth_to_color/camera_info",
                                  lambda msg: self.camera_info_callback(msg, "depth_info"), sensor_qos)
-        latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        # Late joiners (policy_node, viewers) get the newest heightmap at once.
+        latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.heightmap_pub = self.create_publisher(Heightmap, "/vpg/heightmap", latest)
         self.color_pub = self.create_publisher(Image, "/vpg/heightmap/color", 5)
         self.height_pub = self.create_publisher(Image, "/vpg/heightmap/height", 5)
@@ -82,7 +84,8 @@ class HeightmapNode(Node):
             return
         old = self.pipeline
         self.pipeline = self._make_pipeline()
-        self.pipeline.stats, self.pipeline.color_info, self.pipeline.depth_info = old.stats, old.color_info, old.depth_info
+        self.pipeline.stats = old.stats
+        self.pipeline.color_info, self.pipeline.depth_info = old.color_info, old.depth_info
 
     def camera_info_callback(self, msg: CameraInfo, source: str) -> None:
         try:
@@ -122,7 +125,8 @@ class HeightmapNode(Node):
         return None
 
     def _warn(self, rejection: FrameRejected) -> None:
-        self.get_logger().warning(f"rejected {rejection}", throttle_duration_sec=self.get_parameter("warn_throttle_s").value)
+        self.get_logger().warning(f"rejected {rejection}",
+                                  throttle_duration_sec=self.get_parameter("warn_throttle_s").value)
 
     def _publish(self, data) -> None:
         if data is None:
@@ -146,7 +150,8 @@ class HeightmapNode(Node):
         if self.pipeline.color_info is None:
             status.level, status.message = DiagnosticStatus.ERROR, "no colour camera_info received yet"
         elif new_rejections:
-            status.level, status.message = DiagnosticStatus.WARN, f"{new_rejections} rejected; last {stats.last_rejection}"
+            status.level = DiagnosticStatus.WARN
+            status.message = f"{new_rejections} rejected; last {stats.last_rejection}"
         else:
             status.level, status.message = DiagnosticStatus.OK, f"{stats.heightmaps} heightmaps published"
         values = {"heightmaps": stats.heightmaps, "rejected_total": stats.rejected_total,

@@ -70,7 +70,8 @@ def image_to_numpy(msg: Image) -> np.ndarray:
         wire = dtype.newbyteorder(">" if msg.is_bigendian else "<")
         pixels = np.ascontiguousarray(rows).view(wire).astype(dtype)
     else:
-        pixels = rows.view(dtype) if row_bytes == step or dtype.itemsize == 1 else np.ascontiguousarray(rows).view(dtype)
+        contiguous = row_bytes == step or dtype.itemsize == 1
+        pixels = rows.view(dtype) if contiguous else np.ascontiguousarray(rows).view(dtype)
     shape = (height, width) if channels == 1 else (height, width, channels)
     return pixels.reshape(shape)
 
@@ -83,7 +84,8 @@ def numpy_to_image(array: np.ndarray, encoding: str, header: Header | None = Non
     pixels = np.asarray(array)
     expected_ndim = 2 if channels == 1 else 3
     if pixels.ndim != expected_ndim or (channels > 1 and pixels.shape[2] != channels):
-        raise ValueError(f"{encoding} needs an HxW{'' if channels == 1 else f'x{channels}'} array, got shape {pixels.shape}")
+        layout = "HxW" if channels == 1 else f"HxWx{channels}"
+        raise ValueError(f"{encoding} needs an {layout} array, got shape {pixels.shape}")
     if pixels.dtype != dtype:
         raise ValueError(f"{encoding} needs {dtype} pixels, got {pixels.dtype}; convert before publishing")
     if pixels.shape[0] == 0 or pixels.shape[1] == 0:
