@@ -2,7 +2,6 @@
 /vpg/execute (feedback per phase, Transitions), a cancelled goal that leaves the arm stopped, and
 the recorded bag: readable by rosbags and mcap_ros2 with the right counts, every trajectory inside
 the joint position / velocity / acceleration limits, every commanded tool position in bounds."""
-import math
 import pathlib
 
 import numpy as np
@@ -134,8 +133,6 @@ def check_bag(path: pathlib.Path, expected_transitions: int):
     for msg in trajectories:
         times = np.array([0.0] + [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in msg.points])
         positions = np.array([msg.points[0].positions] + [p.positions for p in msg.points])
-        if len(msg.points) == 1:  # a stop: hold where the arm is
-            continue
         assert check_limits(times[1:], positions[1:], EXECUTOR.limits).ok
         tcp = kin.forward_tool0_batch(positions)
         tcp_xyz = tcp[:, :3, 3] + kin.tool_length_m * tcp[:, :3, 2]
@@ -144,4 +141,3 @@ def check_bag(path: pathlib.Path, expected_transitions: int):
         at_home = np.abs(positions[-1] - EXECUTOR.home).max() < 1e-6
         at_drop = np.linalg.norm(end - drop) < 1e-4
         assert at_home or at_drop or ws.contains_xy(end[0], end[1], margin), f"trajectory ends at {end}"
-    assert math.isfinite(float(len(trajectories)))

@@ -136,3 +136,17 @@ def test_home_pose_keeps_the_arm_out_of_the_camera_view(cell, tmp_path):
     camera_z = CELL_CONFIG.camera.pose_matrix[2, 3]
     # The nearest thing the camera sees is the cube's top: no arm link in the picture.
     assert depth[depth > 0].min() == pytest.approx(camera_z - 2 * CUBE_HALF_M, abs=0.003)
+
+
+def test_cancel_mid_motion_brakes_the_arm_to_rest(cell, tmp_path):
+    from vpg_executor.motion import Cancelled
+
+    centre = place_lone_cube(cell, tmp_path, -0.5, 0.05)
+    backend = SimCellBackend(cell, EXECUTOR_CONFIG)
+    start = cell.sim_time_s
+    arm = Arm(backend, CELL_CONFIG, EXECUTOR_CONFIG, should_stop=lambda: cell.sim_time_s - start > 0.5)
+    with pytest.raises(Cancelled):
+        primitives.grasp(arm, centre[0], centre[1], centre[2] + CUBE_HALF_M, 0.0)
+    assert np.abs(cell.joint_velocities()).max() < 0.02
+    stop = backend.executed[-1]
+    assert stop.label == "stop" and check_limits(stop.times_s, stop.positions_rad, EXECUTOR_CONFIG.limits).ok

@@ -70,3 +70,16 @@ def test_execution_watch_succeeds_then_aborts_when_blocked():
     blocked = watch.update(10.0 + trajectory.duration_s + 1.5, HOME + 0.05)
     assert blocked.state == "aborted" and "probe did not reach its goal" in blocked.reason
     assert watch.update(10.0 + trajectory.duration_s + 1.5, None).state == "aborted"
+
+
+def test_stop_brakes_within_the_limits():
+    from vpg_executor.trajectory import plan_stop
+
+    velocity = np.array([2.0, -1.5, 1.0, 0.0, 0.5, -3.0])
+    stop = plan_stop(HOME, velocity, CONFIG.limits, CONFIG.joint_names)
+    np.testing.assert_allclose(stop.velocities_rad_s[0], velocity)
+    np.testing.assert_allclose(stop.velocities_rad_s[-1], 0.0, atol=1e-9)
+    assert np.abs(stop.accelerations_rad_s2).max() <= CONFIG.joint_acceleration_limit + 1e-9
+    # From rest: a short hold where the arm is.
+    hold = plan_stop(HOME, np.zeros(6), CONFIG.limits, CONFIG.joint_names)
+    np.testing.assert_allclose(hold.positions_rad, np.tile(HOME, (len(hold.times_s), 1)))

@@ -21,7 +21,7 @@ from trajectory_msgs.msg import JointTrajectoryPoint
 
 from .config import ExecutorConfig
 from .motion import Cancelled, MotionError
-from .trajectory import ExecutionWatch, JointTrajectory
+from .trajectory import ExecutionWatch, JointTrajectory, plan_stop
 
 TRAJECTORY_TOPIC = "/scaled_joint_trajectory_controller/joint_trajectory"
 GRIPPER_TOPIC = "/onrobot/finger_width_controller/commands"
@@ -50,8 +50,8 @@ def to_msg(trajectory: JointTrajectory) -> JointTrajectoryMsg:
         point.positions = trajectory.positions_rad[k].tolist()
         point.velocities = trajectory.velocities_rad_s[k].tolist()
         point.accelerations = trajectory.accelerations_rad_s2[k].tolist()
-        t = float(trajectory.times_s[k])
-        point.time_from_start = Duration(sec=int(t), nanosec=int(round((t - int(t)) * 1e9)) % 1_000_000_000)
+        sec, nanosec = divmod(int(round(float(trajectory.times_s[k]) * 1e9)), 1_000_000_000)
+        point.time_from_start = Duration(sec=sec, nanosec=nanosec)
         msg.points.append(point)
     return msg
 
@@ -81,6 +81,7 @@ class RosTopicBackend:
         self.config = config
         self._lock = threading.Lock()
         self._joints: np.ndarray | None = None
+        self._velocities = np.zeros(6)
         self._joints_time_s = 0.0
         self._width: float | None = None
         # (header stamp s, width m) since the last gripper command, bounded.
@@ -101,8 +102,12 @@ class RosTopicBackend:
             q = np.array([msg.position[names.index(n)] for n in self.config.joint_names])
         except ValueError:
             return
+        try:
+            qd = np.array([msg.velocity[names.index(n)] for n in self.config.joint_names])
+        except (ValueError, IndexError):
+            qd = np.zeros(len(q))
         with self._lock:
-            self._joints, self._joints_time_s = q, self.now_s()
+            self._joints, self._velocities, self._joints_time_s = q, qd, self.now_s()
 
     def gripper_states_callback(self, msg: JointState) -> None:
         width = finger_width(msg)
@@ -123,13 +128,12 @@ class RosTopicBackend:
             return self._joints.copy()
 
     def _stop(self) -> None:
-        """Replace the running trajectory by one point holding the current joints."""
+        """Replace the running trajectory by a jerk-limited braking one from the measured state."""
         q = self.joint_positions()
-        msg = JointTrajectoryMsg()
-        msg.joint_names = list(self.config.joint_names)
-        msg.points = [JointTrajectoryPoint(positions=q.tolist(), velocities=[0.0] * 6,
-                                           time_from_start=Duration(sec=0, nanosec=50_000_000))]
-        self.trajectory_pub.publish(msg)
+        with self._lock:
+            qd = self._velocities.copy()
+        self.trajectory_pub.publish(to_msg(plan_stop(q, qd, self.config.limits, self.config.joint_names,
+                                                     self.config.sample_period_s)))
 
     def execute(self, trajectory: JointTrajectory, should_stop: Callable[[], bool]) -> None:
         self.trajectory_pub.publish(to_msg(trajectory))

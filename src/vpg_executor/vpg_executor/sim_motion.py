@@ -9,7 +9,7 @@ import numpy as np
 
 from .config import ExecutorConfig
 from .motion import Cancelled, MotionError
-from .trajectory import ExecutionWatch, JointTrajectory
+from .trajectory import ExecutionWatch, JointTrajectory, plan_stop
 
 LOG = logging.getLogger(__name__)
 
@@ -30,10 +30,13 @@ class SimCellBackend:
         return np.asarray(self.cell.joint_positions(), dtype=float)
 
     def _stop(self) -> None:
-        """Hold the current joints (what a driver does on a cancelled goal)."""
-        q = self.joint_positions()
-        self.cell.start_trajectory([0.0], q.reshape(1, -1))
-        self.cell.step(self._check_steps)
+        """Brake to rest within the limits from the measured state, as the ROS adapter does."""
+        stop = plan_stop(self.joint_positions(), self.cell.joint_velocities(), self.config.limits,
+                         self.config.joint_names, self.config.sample_period_s)
+        self.cell.start_trajectory(stop.times_s[1:], stop.positions_rad[1:], stop.velocities_rad_s[1:])
+        self.executed.append(stop)
+        while self.cell.trajectory_active:
+            self.cell.step(self._check_steps)
 
     def execute(self, trajectory: JointTrajectory, should_stop: Callable[[], bool]) -> None:
         from vpg_sim_bridge.cell import TrajectoryRejected

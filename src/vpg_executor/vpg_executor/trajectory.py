@@ -12,7 +12,7 @@ import math
 from typing import Sequence
 
 import numpy as np
-from ruckig import InputParameter, Result, Ruckig, Trajectory
+from ruckig import ControlInterface, InputParameter, Result, Ruckig, Trajectory
 
 from .config import MotionLimits
 from .kinematics import IKError, UR5Kinematics
@@ -98,6 +98,42 @@ def plan_joint_motion(q_start: Sequence[float], q_goal: Sequence[float], limits:
     positions[-1] = q_goal
     return JointTrajectory(tuple(joint_names), times, positions, np.array([s[1] for s in samples]),
                            np.array([s[2] for s in samples]), label)
+
+
+def plan_stop(q_now: Sequence[float], qd_now: Sequence[float], limits: MotionLimits, joint_names: Sequence[str],
+              sample_period_s: float = 0.008, label: str = "stop") -> JointTrajectory:
+    """Fastest jerk-limited braking from the measured joints ``q_now`` (rad) and velocities
+    ``qd_now`` (rad/s) to rest, within the acceleration and jerk limits (ruckig's velocity
+    interface; the start acceleration is taken as 0). A robot at rest gets a short hold."""
+    q_now = np.asarray(q_now, dtype=float)
+    qd_now = np.clip(np.asarray(qd_now, dtype=float), -np.asarray(limits.velocity_rad_s), limits.velocity_rad_s)
+    dofs = len(q_now)
+    otg = Ruckig(dofs)
+    inp = InputParameter(dofs)
+    inp.control_interface = ControlInterface.Velocity
+    inp.current_position, inp.current_velocity = q_now.tolist(), qd_now.tolist()
+    inp.current_acceleration = [0.0] * dofs
+    inp.target_velocity, inp.target_acceleration = [0.0] * dofs, [0.0] * dofs
+    inp.max_velocity = _limit_vector(limits.velocity_rad_s)
+    inp.max_acceleration = _limit_vector(limits.acceleration_rad_s2)
+    inp.max_jerk = _limit_vector(limits.jerk_rad_s3)
+    trajectory = Trajectory(dofs)
+    result = otg.calculate(inp, trajectory)
+    duration = trajectory.duration if result in (Result.Working, Result.Finished) else 0.0
+    duration = max(duration, 2 * sample_period_s)
+    n = int(math.ceil(duration / sample_period_s)) + 1
+    times = np.minimum(np.arange(n) * sample_period_s, duration)
+    times[-1] = duration
+    if result in (Result.Working, Result.Finished) and trajectory.duration > 0:
+        samples = [trajectory.at_time(float(min(t, trajectory.duration))) for t in times]
+        positions = np.array([s_[0] for s_ in samples])
+        velocities, accelerations = np.array([s_[1] for s_ in samples]), np.array([s_[2] for s_ in samples])
+    else:
+        positions = np.tile(q_now, (n, 1))
+        velocities = accelerations = np.zeros((n, dofs))
+    bounds = np.asarray(limits.position_rad)
+    positions = np.clip(positions, -bounds, bounds)
+    return JointTrajectory(tuple(joint_names), times, positions, velocities, accelerations, label)
 
 
 def _profile_1d(length: float, v_max: float, a_max: float, j_max: float) -> Trajectory:
