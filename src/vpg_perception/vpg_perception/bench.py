@@ -34,13 +34,16 @@ def _cpu_model() -> str:
     return platform.processor() or "unknown"
 
 
-def _time_ms(function, repeats: int) -> list[float]:
-    samples = []
+def _time_ms(function, repeats: int) -> tuple[list[float], list[float]]:
+    """Wall-clock and CPU (this thread's) milliseconds per call; on a shared machine the CPU time
+    leaves out the time the process waited for a core."""
+    wall, cpu = [], []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.thread_time()
         function()
-        samples.append((time.perf_counter() - start) * 1e3)
-    return samples
+        cpu.append((time.thread_time() - start_cpu) * 1e3)
+        wall.append((time.perf_counter() - start) * 1e3)
+    return wall, cpu
 
 
 def parse_args(argv: list[str]) -> argparse.Namespace:
@@ -70,17 +73,19 @@ def main(argv: list[str] | None = None) -> int:
     k, pose = cell.camera.intrinsics, cell.camera.pose_matrix
     limits, resolution = cell.workspace.as_limits(), cell.heightmap_resolution
     rng = np.random.default_rng(args.seed)
-    library, reference, mismatches = [], [], 0
+    library, library_cpu, reference, mismatches = [], [], [], 0
     for index in range(args.frames):
         frame = render(cell.camera, random_boxes(cell.workspace, args.boxes, rng), rng)
         ours = compute_heightmap(frame.color, frame.depth_m, k, pose, limits, resolution)
         theirs = get_heightmap(frame.color, frame.depth_m, k, pose, limits, resolution)
         if not (np.array_equal(ours[0], theirs[0]) and np.allclose(ours[1], theirs[1], rtol=0, atol=1e-9)):
             mismatches += 1
-        library += _time_ms(lambda: compute_heightmap(frame.color, frame.depth_m, k, pose, limits, resolution),
-                            args.repeats)
+        wall, cpu = _time_ms(lambda: compute_heightmap(frame.color, frame.depth_m, k, pose, limits, resolution),
+                             args.repeats)
+        library += wall
+        library_cpu += cpu
         reference += _time_ms(lambda: get_heightmap(frame.color, frame.depth_m, k, pose, limits, resolution),
-                              args.reference_repeats)
+                              args.reference_repeats)[0]
         _log.info("frame %d/%d: library median %.2f ms, reference median %.1f ms", index + 1, args.frames,
                   np.median(library[-args.repeats:]), np.median(reference[-args.reference_repeats:]))
     lib_ms, ref_ms = float(np.median(library)), float(np.median(reference))
@@ -93,6 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         "reference_runs": len(reference),
         "library_median_ms": round(lib_ms, 3),
         "library_min_ms": round(float(np.min(library)), 3),
+        "library_cpu_median_ms": round(float(np.median(library_cpu)), 3),
         "library_p10_ms": round(float(np.percentile(library, 10)), 3),
         "library_p90_ms": round(float(np.percentile(library, 90)), 3),
         "reference_median_ms": round(ref_ms, 2),
@@ -114,6 +120,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  compute_heightmap   median {lib_ms:8.3f} ms  (min {summary['library_min_ms']:.3f}, "
               f"p10 {summary['library_p10_ms']:.3f}, "
               f"p90 {summary['library_p90_ms']:.3f}; {len(library)} runs)")
+        print(f"  compute_heightmap   median {summary['library_cpu_median_ms']:8.3f} ms of CPU time")
         print(f"  reference port      median {ref_ms:8.2f} ms  ({len(reference)} runs)")
         print(f"  speed-up            {summary['speedup']:.1f}x   identical results: {summary['identical_results']}")
         print(f"  targets: <= {TARGET_MS} ms {'met' if summary['meets_2ms'] else 'NOT met'}, "
