@@ -47,10 +47,9 @@ sim_node:
     # "config": camera_pose above (straight down); "oblique": the original VPG's 45 degree side view
     # (perception must then be given the same pose: see vpg_sim_bridge.camera.oblique_camera_pose).
     camera_view: config
-    # Scene at start-up and for /sim/reset with num_objects 0.
-    default_num_objects: 10
-    initial_seed: 0
-    initial_test_case: ""
+    # Not set here, so that a plain `-p NAME:=VALUE` (a "/**" value, which a value in this section
+    # would beat) still chooses them: default_num_objects (10: the start-up scene and /sim/reset with
+    # num_objects 0), seed (0, of the start-up drop), test_case ("", or a test-case file to start with).
 
 # The executor (vpg_executor executor_node): UR5 motion limits, primitive geometry, recording.
 executor_node:

@@ -27,7 +27,7 @@ SENSOR_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
 @pytest.fixture
 def sim_node(node_processes):
     proc = node_processes.start(node_processes.executable("sim_node"), "--ros-args",
-                                "--params-file", CONFIG / "sim_cell.yaml", "-p", "sim_node:default_num_objects:=4")
+                                "--params-file", CONFIG / "sim_cell.yaml", "-p", "default_num_objects:=4")
     yield proc
     assert proc.poll() is None, f"sim_node died: {proc.stdout.read() if proc.stdout else ''}"
 
@@ -67,17 +67,17 @@ def test_sim_node_graph(sim_node, rclpy_node):
     reset = node.create_client(ResetScene, "/sim/reset")
     assert reset.wait_for_service(timeout_sec=60.0), "sim_node's /sim/reset not discovered"
 
-    # /sim/reset round trip: a test case, then a seeded random drop.
+    # The start-up scene takes default_num_objects from the command line.
+    assert spin_until(node, lambda: scenes.last is not None, 30.0), "no /sim/scene_state"
+    assert len(scenes.last.objects) == 4
+
+    # /sim/reset round trip: a test case (then the camera), a seeded random drop, a bad path.
     case = VPG_OBJECTS / "test-cases" / "test-10-obj-02.txt"
     response = wait_for_future(node, reset.call_async(ResetScene.Request(test_case=str(case))), timeout_s=60.0)
     assert response.success and response.objects_in_workspace == 3, response.message
     assert spin_until(node, lambda: scenes.last is not None and scenes.last.objects_in_workspace == 3, 30.0), \
         f"scene state: {scenes.last}"
     assert {o.mesh for o in scenes.last.objects} == {"0.obj", "4.obj"}
-    response = wait_for_future(node, reset.call_async(ResetScene.Request(num_objects=5, seed=3)), timeout_s=60.0)
-    assert response.success and response.objects_in_workspace == 5, response.message
-    bad = wait_for_future(node, reset.call_async(ResetScene.Request(test_case="/nonexistent.txt")), timeout_s=60.0)
-    assert not bad.success and "not found" in bad.message
 
     # Camera: >= 5 frames per wall second, aligned depth in millimetres, stamps paired.
     assert spin_until(node, lambda: len(colors.msgs) >= 2 and depths.msgs and infos.msgs, 30.0), \
@@ -93,6 +93,11 @@ def test_sim_node_graph(sim_node, rclpy_node):
     assert table_mm == 700
     assert list(info.k)[0] == pytest.approx(618.62) and info.width == 640
     assert any(d.header.stamp == color.header.stamp for d in depths.msgs[-5:])
+
+    response = wait_for_future(node, reset.call_async(ResetScene.Request(num_objects=5, seed=3)), timeout_s=60.0)
+    assert response.success and response.objects_in_workspace == 5, response.message
+    bad = wait_for_future(node, reset.call_async(ResetScene.Request(test_case="/nonexistent.txt")), timeout_s=60.0)
+    assert not bad.success and "not found" in bad.message
 
     # /clock and stamps are simulated time; joint states carry the UR names at home.
     assert spin_until(node, lambda: clocks.msgs and joints.msgs and fingers.msgs, 30.0), \

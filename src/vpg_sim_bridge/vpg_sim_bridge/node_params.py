@@ -36,8 +36,8 @@ NODE_DEFAULTS = {
     "render_without_subscribers": False,
     "camera_view": "config",
     "default_num_objects": 10,
-    "initial_seed": 0,
-    "initial_test_case": "",
+    "seed": 0,
+    "test_case": "",
 }
 
 

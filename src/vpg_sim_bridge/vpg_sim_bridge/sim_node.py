@@ -46,7 +46,7 @@ class SimNode(Node):
         self.cell = SimCell(self.config, time_step_s=value["time_step_s"], shared_params=shared)
         self.joint_names = list(self.cell.limits.names)
         self.default_num_objects = int(value["default_num_objects"])
-        self.cell.reset_scene(self.default_num_objects, value["initial_test_case"] or None, value["initial_seed"])
+        self.cell.reset_scene(self.default_num_objects, value["test_case"] or None, value["seed"])
         self.runner = SimRunner(self.cell, RunnerSettings(
             value["real_time_factor"], value["clock_rate_hz"], value["joint_state_rate_hz"],
             value["camera_rate_hz"], value["scene_state_rate_hz"]))
