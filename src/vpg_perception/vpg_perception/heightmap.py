@@ -159,6 +159,10 @@ class HeightmapProjector:
         # coefficients that vary along one image axis only: keep those as broadcastable vectors,
         # which saves reading three full coefficient images per frame.
         self._col_a, self._row_a, self._z_a = (_compact(a) for a in (self._col_a, self._row_a, self._z_a))
+        # With one height factor a_z < 0 for all pixels (an axis-aligned camera looking down),
+        # z = d * a_z + t_z is the same order as -d: the nearest point per cell is the highest,
+        # so the reduction runs on the depth itself and z is computed only for the winners.
+        self._depth_orders_height = self._z_a.shape == (1, 1) and float(self._z_a[0, 0]) < 0
         # The same tests for float32 depth (the camera's own precision): d32 >= lo exactly when
         # d32 >= the smallest float32 >= lo, and likewise for d32 < hi.
         self._lo32, self._hi32 = _ceil_to_float32(lo), _ceil_to_float32(hi)
@@ -178,7 +182,8 @@ class HeightmapProjector:
 
     def _crop_points(self, depth_m: np.ndarray, crop: tuple[slice, slice], crop_shape: tuple[int, int]
                      ) -> tuple[np.ndarray, np.ndarray]:
-        """Flat (cell index, height z) of every crop pixel, float64 (meaningful where kept).
+        """Flat (cell index, height z or depth) of every crop pixel, float64 (meaningful where
+        kept); depth instead of z where ``_depth_orders_height``.
 
         Works through the crop in bands of rows into preallocated buffers: the temporaries of a
         band stay in cache and no frame pays for fresh page faults.
@@ -194,19 +199,20 @@ class HeightmapProjector:
                 stop = min(rows_c, start + _BAND_ROWS)
                 band = (slice(r0 + start, r0 + stop), columns)
                 m = (stop - start) * width_c
-                depth = self._band_depth[:m].reshape(stop - start, width_c)
+                band_z = z[start:stop]
+                depth = band_z if self._depth_orders_height else self._band_depth[:m].reshape(band_z.shape)
                 colf = self._band_col[:m].reshape(depth.shape)
                 rowf = self._band_row[:m].reshape(depth.shape)
                 col_int = self._band_int[:m].reshape(depth.shape)
                 band_cell = cell[start:stop]
-                band_z = z[start:stop]
                 np.copyto(depth, depth_m[band])
                 np.multiply(depth, _band(self._col_a, *band), out=colf)
                 colf += self._col_b
                 np.multiply(depth, _band(self._row_a, *band), out=rowf)
                 rowf += self._row_b
-                np.multiply(depth, _band(self._z_a, *band), out=band_z)
-                band_z += self._z_b
+                if not self._depth_orders_height:
+                    np.multiply(depth, _band(self._z_a, *band), out=band_z)
+                    band_z += self._z_b
                 # Kept pixels have 0 <= colf < cols - 1e-9 up to ~1e-13 rounding, so truncation
                 # is floor and stays on the grid. Pixels not kept hold garbage, masked later.
                 np.copyto(band_cell, rowf, casting="unsafe")
@@ -247,9 +253,11 @@ class HeightmapProjector:
         # Points that failed a test go to one spare cell past the grid instead of being compacted
         # out: most crop pixels pass, so this is cheaper than gathering the ones that do.
         np.putmask(cell, ~keep, n_cells)
-        top = np.full(n_cells + 1, -np.inf)
+        # z holds heights, or depths where the nearest point is the highest (then min, not max).
+        reduce, start = (np.minimum, np.inf) if self._depth_orders_height else (np.maximum, -np.inf)
+        top = np.full(n_cells + 1, start)
         with np.errstate(invalid="ignore"):  # NaN depths end in the spare cell
-            np.maximum.at(top, cell, z)
+            reduce.at(top, cell, z)
         # Colour of the highest point: of the points that reach their cell's top, the last in image
         # order wins the (sequential) fancy-index write of its pixel index; an RGB pixel then moves
         # as one 3-byte item, and unseen cells read the black pixel appended at the end.
@@ -260,6 +268,8 @@ class HeightmapProjector:
         crop_rgb = np.append(crop_rgb, np.zeros(1, dtype=_RGB))
         color_hm = crop_rgb[winner[:n_cells]].view(np.uint8).reshape(rows, cols, 3)
         top = top[:n_cells]
+        if self._depth_orders_height:
+            top = top * self._z_a[0, 0] + self._z_b  # the winners' z, by the same formula
         # Unseen cells hold -inf, which the clip at 0 turns into the required 0.
         height_hm = np.maximum(top - self.workspace[2, 0], 0.0).astype(np.float32).reshape(rows, cols)
         return color_hm, height_hm
