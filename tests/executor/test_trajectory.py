@@ -83,3 +83,25 @@ def test_stop_brakes_within_the_limits():
     # From rest: a short hold where the arm is.
     hold = plan_stop(HOME, np.zeros(6), CONFIG.limits, CONFIG.joint_names)
     np.testing.assert_allclose(hold.positions_rad, np.tile(HOME, (len(hold.times_s), 1)))
+
+
+def test_descents_and_push_strokes_are_plannable_across_the_workspace():
+    """The arm's IK settings (elbow up, links above the table) give every grasp descent and push
+    stroke a continuous joint path: no branch switch half way, anywhere in the workspace."""
+    from vpg_perception.cell_config import load_cell_config
+    from conftest import CONFIG as CONFIG_DIR
+
+    cell = load_cell_config(CONFIG_DIR / "sim_cell.yaml")
+    ws = cell.workspace
+    kin = UR5Kinematics(0.215, CONFIG.joint_position_limits, cell.table_height + CONFIG.min_link_height_m,
+                        elbow_up=True)
+    rng = np.random.default_rng(7)
+    for _ in range(60):
+        x, y = rng.uniform(ws.x_min, ws.x_max), rng.uniform(ws.y_min, ws.y_max)
+        yaw = rng.uniform(-np.pi, np.pi)
+        above = kin.solve_top_down([x, y, 0.17], yaw, HOME)
+        rotation = kin.forward(above)[:3, :3]
+        descent = plan_tool_line(kin, above, [x, y, 0.02], rotation, CONFIG.limits, CONFIG.joint_names, 0.2, 1.0)
+        end = np.clip([x + 0.1 * np.cos(yaw), y + 0.1 * np.sin(yaw)], [ws.x_min, ws.y_min], [ws.x_max, ws.y_max])
+        plan_tool_line(kin, descent.final_positions, [end[0], end[1], 0.02], rotation, CONFIG.limits,
+                       CONFIG.joint_names, 0.2, 1.0)

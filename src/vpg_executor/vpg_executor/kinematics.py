@@ -66,6 +66,17 @@ def rotation_angle_between(r1: np.ndarray, r2: np.ndarray) -> float:
     return math.atan2(sin_part, (m[0, 0] + m[1, 1] + m[2, 2] - 1.0) / 2.0)
 
 
+def _elbow_above_line(frames: np.ndarray) -> np.ndarray:
+    """(N,) True where the elbow (frame 2 origin) lies above the line from the shoulder (frame 1
+    origin) to the wrist (frame 3 origin), "above" meaning along world z made perpendicular to that
+    line; a vertical line counts as above."""
+    shoulder, elbow, wrist = frames[:, 0, :3, 3], frames[:, 1, :3, 3], frames[:, 2, :3, 3]
+    line = wrist - shoulder
+    line /= np.linalg.norm(line, axis=1, keepdims=True)
+    up = np.array([0.0, 0.0, 1.0]) - line[:, 2:3] * line
+    return np.einsum("ij,ij->i", elbow - shoulder, up) > -1e-9
+
+
 @dataclasses.dataclass(frozen=True)
 class UR5Kinematics:
     """UR5 + RG2 kinematics.
@@ -79,8 +90,9 @@ class UR5Kinematics:
     # When set, solutions that put the elbow or a wrist frame below this z (m) are discarded:
     # nearest-joints alone can pick an elbow-down arm that drives its upper arm into the table.
     min_link_z_m: float | None = None
-    # Keep only elbow-up solutions (elbow above the shoulder), the posture for reaching down onto a
-    # table; near-joints choice alone can flip to elbow-down, whose line motions hit singularities.
+    # Keep only elbow-up solutions (elbow above the shoulder-wrist line), the posture for reaching
+    # down onto a table; the nearest-joints choice alone can pick an elbow-down or reach-back arm
+    # whose straight-line motions run into the table or switch branch half way.
     elbow_up: bool = False
 
     def forward_tool0(self, q: Sequence[float]) -> np.ndarray:
@@ -212,7 +224,7 @@ class UR5Kinematics:
             # Frames 2..5: elbow, wrist 1, wrist 2, wrist 3 origins.
             clear = frames[:, 1:5, 2, 3].min(axis=1) >= self.min_link_z_m
         if self.elbow_up:
-            clear &= frames[:, 1, 2, 3] > frames[:, 0, 2, 3]
+            clear &= _elbow_above_line(frames)
         usable = inside & exact & clear
         if not usable.any():
             raise IKError(f"TCP target {np.round(position, 4).tolist()}: {len(raw)} IK solutions, "
