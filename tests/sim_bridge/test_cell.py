@@ -126,10 +126,12 @@ def test_random_drop_settles_inside_the_workspace(cell):
 
 @pytest.mark.slow
 def test_random_scene_of_30_objects_resets_within_5_s(cell):
-    start = time.monotonic()
+    # CPU time of this process: on the shared 2-core machine wall time also counts other people's jobs
+    # (about 1.5 s of CPU; wall 1.1-2.5 s when the machine is quiet, 6-8 s at a load of 10).
+    start = time.process_time()
     count = cell.reset_scene(30, seed=11)
-    elapsed = time.monotonic() - start
-    assert elapsed <= 5.0, f"reset took {elapsed:.2f} s"
+    elapsed = time.process_time() - start
+    assert elapsed <= 5.0, f"reset took {elapsed:.2f} s of CPU"
     assert count >= 25
 
 
@@ -194,3 +196,15 @@ def test_oblique_camera_looks_at_the_workspace_from_45_degrees():
     np.testing.assert_allclose(optical_z, [np.sqrt(0.5), 0.0, -np.sqrt(0.5)], atol=1e-9)
     np.testing.assert_allclose(pose[:3, 3] + 0.9 * optical_z, [-0.5, 0.0, 0.0], atol=1e-9)
     assert pose[2, 1] < 0  # image y (down in the picture) points down in the world
+
+
+def test_arm_never_exceeds_the_speed_limit(cell):
+    cell.set_joint_positions_now(SEED_Q)
+    target = SEED_Q + np.array([1.5, 0.0, 0.0, 0.0, 0.0, 1.5])
+    cell.start_trajectory([0.05], target.reshape(1, 6))  # asks for 30 rad/s
+    fastest = 0.0
+    for _ in range(int(1.0 / cell.time_step_s)):
+        cell.step()
+        fastest = max(fastest, np.abs(cell.joint_velocities()).max())
+    assert fastest <= cell.limits.velocity_rad_s * 1.02
+    assert np.abs(cell.joint_positions() - target).max() < 0.01  # 1.5 rad at pi rad/s takes 0.48 s

@@ -267,11 +267,14 @@ class SimCell:
 
     # --- arm ---------------------------------------------------------------------------------
     def _command_arm(self, q: np.ndarray, qd: np.ndarray) -> None:
-        n = len(self._arm_joints)
-        self._p.setJointMotorControlArray(
-            self._robot, self._arm_joints, self._p.POSITION_CONTROL, targetPositions=list(q),
-            targetVelocities=list(qd), forces=list(self.physics.joint_efforts_nm),
-            positionGains=[self.physics.joint_position_gain] * n, velocityGains=[self.physics.joint_velocity_gain] * n)
+        # One call per joint: only setJointMotorControl2 takes maxVelocity, which holds the UR speed
+        # limit (180 deg/s) however far a target jumps.
+        p, limit = self._p, self.limits.velocity_rad_s
+        for joint, target, velocity, effort in zip(self._arm_joints, q, qd, self.physics.joint_efforts_nm):
+            p.setJointMotorControl2(self._robot, joint, p.POSITION_CONTROL, targetPosition=float(target),
+                                    targetVelocity=float(np.clip(velocity, -limit, limit)), force=effort,
+                                    positionGain=self.physics.joint_position_gain,
+                                    velocityGain=self.physics.joint_velocity_gain, maxVelocity=limit)
 
     def joint_positions(self) -> np.ndarray:
         """Arm joint positions (6,), rad, in the config's joint order."""
