@@ -2,6 +2,7 @@
 and publishes 640x480 images, so the tests exercise our types over real Fast DDS between processes.
 Answers are computed from the request (not constants) so a round trip proves the payload crossed."""
 import sys
+import time
 
 import numpy as np
 import rclpy
@@ -18,6 +19,7 @@ from vpg_interfaces.srv import ResetScene, SelectAction
 class InterfaceEchoServer(Node):
     def __init__(self):
         super().__init__("interface_echo_server")
+        self.declare_parameter("probe", 0)
         self.create_service(SelectAction, "/vpg/select_action", self.select_callback)
         self.create_service(ResetScene, "/sim/reset", self.reset_callback)
         self.action_server = ActionServer(self, ExecutePrimitive, "/vpg/execute", self.execute_callback)
@@ -46,6 +48,7 @@ class InterfaceEchoServer(Node):
             feedback = ExecutePrimitive.Feedback()
             feedback.phase = phase
             goal_handle.publish_feedback(feedback)
+            time.sleep(0.05)  # a phase of a real primitive takes time; feedback is not a burst
         goal_handle.succeed()
         result = ExecutePrimitive.Result()
         result.success = True

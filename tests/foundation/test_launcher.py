@@ -20,7 +20,8 @@ SERVER = pathlib.Path(__file__).with_name("interface_echo_server.py")
 def write_graph(folder: pathlib.Path, restart: bool = False) -> pathlib.Path:
     (folder / "graphs").mkdir(parents=True, exist_ok=True)
     (folder / "fastdds_shm.xml").write_text((CONFIG / "fastdds_shm.xml").read_text())
-    (folder / "echo.yaml").write_text("/**:\n  ros__parameters:\n    use_sim_time: false\n")
+    (folder / "echo.yaml").write_text("/**:\n  ros__parameters:\n    use_sim_time: false\n"
+                                      "echo_a:\n  ros__parameters:\n    probe: 1\n")
     nodes = "".join(
         f"  - name: {name}\n    package: vpg_bringup\n    executable: {sys.executable}\n"
         f"    args: [{SERVER}]\n    params: [echo.yaml]\n    restart: {str(restart).lower()}\n    max_restarts: 1\n"
@@ -119,6 +120,20 @@ def test_sigint_stops_every_node(graph, rclpy_node):
         launch.kill()
 
 
+def test_param_override_beats_the_nodes_own_section(graph, rclpy_node):
+    from rcl_interfaces.srv import GetParameters
+
+    from conftest import wait_for_future
+    launch = Launch(graph, "--param", "echo_a:probe=41")
+    try:
+        client = rclpy_node.create_client(GetParameters, "/echo_a/get_parameters")
+        assert client.wait_for_service(timeout_sec=40.0), launch.text()
+        reply = wait_for_future(rclpy_node, client.call_async(GetParameters.Request(names=["probe"])))
+        assert reply.values[0].integer_value == 41
+    finally:
+        launch.kill()
+
+
 def test_killed_node_is_reported_by_name_and_stops_graph(graph, rclpy_node):
     launch = Launch(graph)
     try:
@@ -174,4 +189,4 @@ def test_shipped_graphs_resolve(tmp_path):
         out = subprocess.run([str(VENV_BIN / "vpg"), "launch", name, "--dry-run", "--record", "x"],
                              capture_output=True, text=True, timeout=60)
         assert out.returncode == 0, out.stderr
-        assert "executor_node:" in out.stdout and "record:=true" in out.stdout
+        assert "executor_node:" in out.stdout and "record: true" in out.stdout and "record_name: x" in out.stdout

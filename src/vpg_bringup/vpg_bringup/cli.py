@@ -17,6 +17,7 @@ COMMANDS: dict[tuple[str, ...], tuple[str, str]] = {
     ("evaluate",): ("vpg_bringup.evaluate_cli", "test runs with the paper's metrics, JSON + Markdown + plot"),
     ("bench", "perception"): ("vpg_perception.bench", "heightmap speed against a straight port of the original"),
     ("bench", "policy"): ("vpg_policy.bench", "select_action latency and training step time"),
+    ("bench", "executor"): ("vpg_executor.bench", "UR5 IK/FK and trajectory planning speed"),
     ("bag", "info"): ("vpg_executor.bag_cli", "topics, message counts and duration of a recorded bag"),
 }
 

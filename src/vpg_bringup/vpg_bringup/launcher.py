@@ -15,7 +15,10 @@ import random
 import shutil
 import signal
 import sys
+import tempfile
 import threading
+
+import yaml
 
 from vpg_bringup.graph_file import GraphFileError, GraphSpec, NodeSpec, load_graph, resolve_graph_path
 from vpg_bringup.process_supervisor import ChildSpec, ProcessSupervisor
@@ -56,23 +59,40 @@ def find_executable(spec: NodeSpec) -> str:
                             f"in {sys.prefix}/bin or on PATH; run `make setup`")
 
 
-def parse_overrides(items: list[str]) -> dict[str, list[str]]:
-    overrides: dict[str, list[str]] = {}
+def parse_overrides(items: list[str]) -> dict[str, dict[str, object]]:
+    """``NODE:NAME=VALUE`` items -> {node: {name: value}}, values typed as YAML would type them."""
+    overrides: dict[str, dict[str, object]] = {}
     for item in items:
         node, sep, assignment = item.partition(":")
         if not sep or "=" not in assignment:
             raise ValueError(f"--param {item!r}: expected NODE:NAME=VALUE")
         name, value = assignment.split("=", 1)
-        overrides.setdefault(node, []).append(f"{name}:={value}")
+        try:
+            typed = yaml.safe_load(value) if value else ""
+        except yaml.YAMLError:
+            typed = value
+        overrides.setdefault(node, {})[name] = typed
     return overrides
 
 
-def child_specs(graph: GraphSpec, args: argparse.Namespace, config_dir: pathlib.Path) -> list[ChildSpec]:
+def write_override_file(node: str, values: dict[str, object], folder: pathlib.Path) -> pathlib.Path:
+    """A parameter file with a section for ``node`` only.
+
+    ``-p name:=value`` on the command line counts as a ``/**`` entry, which a node's own section
+    in a parameter file beats; a node-specific file passed last wins over both.
+    """
+    path = folder / f"{node}.overrides.yaml"
+    path.write_text(yaml.safe_dump({node: {"ros__parameters": values}}))
+    return path
+
+
+def child_specs(graph: GraphSpec, args: argparse.Namespace, config_dir: pathlib.Path,
+                override_dir: pathlib.Path) -> list[ChildSpec]:
     overrides = parse_overrides(args.param)
     if args.record:
-        overrides.setdefault("executor_node", []).extend(["record:=true", f"record_name:={args.record}"])
+        overrides.setdefault("executor_node", {}).update(record=True, record_name=args.record)
     if args.test_case:
-        overrides.setdefault("sim_node", []).append(f"test_case:={pathlib.Path(args.test_case).resolve()}")
+        overrides.setdefault("sim_node", {})["test_case"] = str(pathlib.Path(args.test_case).resolve())
     selected = graph.nodes
     if args.nodes:
         wanted = [n.strip() for n in args.nodes.split(",") if n.strip()]
@@ -96,18 +116,23 @@ def child_specs(graph: GraphSpec, args: argparse.Namespace, config_dir: pathlib.
         argv = [find_executable(node), *node.args, "--ros-args", "-r", f"__node:={node.name}"]
         for params in node.params:
             argv += ["--params-file", str(params)]
-        for assignment in overrides.get(node.name, []):
-            argv += ["-p", assignment]
+        if overrides.get(node.name):
+            argv += ["--params-file", str(write_override_file(node.name, overrides[node.name], override_dir))]
         specs.append(ChildSpec(node.name, argv, env, restart=node.restart, max_restarts=node.max_restarts))
     return specs
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix="vpg-launch-") as override_dir:
+        return launch(args, pathlib.Path(override_dir))
+
+
+def launch(args: argparse.Namespace, override_dir: pathlib.Path) -> int:
     try:
         config_dir = args.config_dir or find_config_dir()
         graph = load_graph(resolve_graph_path(args.graph, config_dir))
-        specs = child_specs(graph, args, config_dir)
+        specs = child_specs(graph, args, config_dir, override_dir)
     except (GraphFileError, FileNotFoundError, KeyError, ValueError) as error:
         print(f"vpg launch: {error}", file=sys.stderr)
         return 2
@@ -115,6 +140,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.dry_run:
         for spec in specs:
             print(f"{spec.name}: {' '.join(spec.argv)}")
+            for path in spec.argv:
+                if path.endswith(".overrides.yaml"):
+                    print(f"  {path}: {pathlib.Path(path).read_text().strip()}")
         return 0
 
     stop = threading.Event()
