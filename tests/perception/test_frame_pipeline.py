@@ -90,6 +90,8 @@ def test_pipeline_rejects_bad_frames_with_reasons_and_keeps_working():
         assert caught.value.source == source
     assert pipeline.stats.rejected_total == len(cases) + 2
     assert pipeline.stats.rejected["depth"] == 4 and pipeline.stats.rejected["color_info"] == 1
+    assert pipeline.stats.rejected_kinds == {"no_camera_info": 1, "bad_camera_info": 1, "size_mismatch": 2,
+                                             "bad_array": 2, "blind_depth": 2}
     assert pipeline.add_color(3, frame.color) is None
     assert pipeline.add_depth(3, frame.depth_m).stamp_ns == 3
     assert pipeline.stats.heightmaps == 1

@@ -210,6 +210,12 @@ def test_fuzz_10000_malformed_messages_are_rejected_and_good_frames_still_work(n
         assert feed.count(f"rejected_{key}") == sent[key], (key, feed.diagnostics)
     assert feed.count("rejected_total") == 10_000 + sum(before.values())
     assert feed.diagnostics["last_rejection"]
+    # Every rejection has a kind, and the fuzz set hits each kind of bad input.
+    kinds = {key[len("rejected_as_"):]: int(v) for key, v in feed.diagnostics.items() if key.startswith("rejected_as_")}
+    assert sum(kinds.values()) == feed.count("rejected_total")
+    for kind in ("unreadable", "bad_camera_info", "size_mismatch", "blind_depth"):
+        assert kinds[kind] > 0, (kind, kinds)
+    assert kinds["internal"] == 0 and kinds["pair_failed"] == 0
     heightmaps = feed.count("heightmaps")
     msg = feed.feed_until_heightmap(frame, 9_000_000_000)
     assert msg_to_heightmap(msg).stamp_ns >= 9_000_000_000

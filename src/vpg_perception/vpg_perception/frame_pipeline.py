@@ -22,13 +22,19 @@ _log = logging.getLogger(__name__)
 SOURCES = ("color", "depth", "color_info", "depth_info", "pair")
 
 
-class FrameRejected(ValueError):
-    """A frame or camera_info that was refused; ``source`` is one of SOURCES."""
+# Why input is refused, for /diagnostics counts (the message text has the details).
+KINDS = ("unreadable", "bad_camera_info", "no_camera_info", "bad_array", "size_mismatch", "blind_depth",
+         "pair_failed", "internal")
 
-    def __init__(self, source: str, reason: str):
+
+class FrameRejected(ValueError):
+    """A frame or camera_info that was refused; ``source`` is one of SOURCES, ``kind`` of KINDS."""
+
+    def __init__(self, source: str, reason: str, kind: str):
         super().__init__(f"{source}: {reason}")
         self.source = source
         self.reason = reason
+        self.kind = kind
 
 
 @dataclasses.dataclass
@@ -42,10 +48,12 @@ class CameraInfoData:
 
 @dataclasses.dataclass
 class PipelineStats:
-    """Counts since start, per source: received, rejected; heightmaps produced; last reason."""
+    """Counts since start: received and rejected per source, rejections per kind, heightmaps
+    produced; the last rejection's text."""
 
     received: collections.Counter = dataclasses.field(default_factory=collections.Counter)
     rejected: collections.Counter = dataclasses.field(default_factory=collections.Counter)
+    rejected_kinds: collections.Counter = dataclasses.field(default_factory=collections.Counter)
     heightmaps: int = 0
     last_rejection: str = ""
 
@@ -80,26 +88,28 @@ class HeightmapPipeline:
         self.depth_info: CameraInfoData | None = None
         self.stats = PipelineStats()
 
-    def reject(self, source: str, reason: str) -> FrameRejected:
-        """Count a refusal (also for messages the node could not even convert) and return it."""
+    def reject(self, source: str, reason: str, kind: str) -> FrameRejected:
+        """Count a refusal and return it (to raise)."""
         self.stats.rejected[source] += 1
+        self.stats.rejected_kinds[kind] += 1
         self.stats.last_rejection = f"{source}: {reason}"
-        _log.debug("rejected %s: %s", source, reason)
-        return FrameRejected(source, reason)
+        _log.debug("rejected %s (%s): %s", source, kind, reason)
+        return FrameRejected(source, reason, kind)
 
-    def reject_unreadable(self, source: str, reason: str) -> FrameRejected:
+    def reject_unreadable(self, source: str, reason: str, kind: str = "unreadable") -> FrameRejected:
         """Count a message that could not be converted at all (received and rejected)."""
         self.stats.received[source] += 1
-        return self.reject(source, reason)
+        return self.reject(source, reason, kind)
 
     def set_camera_info(self, source: str, k: np.ndarray, width: int, height: int) -> None:
         """Intrinsics for ``source`` 'color_info' or 'depth_info' (aligned depth shares colour's K)."""
         self.stats.received[source] += 1
         k = np.asarray(k, dtype=np.float64)
         if k.shape != (3, 3) or not np.all(np.isfinite(k)) or k[0, 0] <= 0 or k[1, 1] <= 0:
-            raise self.reject(source, f"intrinsics must be a finite 3x3 K with fx, fy > 0, got {k.tolist()}")
+            raise self.reject(source, f"intrinsics must be a finite 3x3 K with fx, fy > 0, got {k.tolist()}",
+                              "bad_camera_info")
         if width <= 0 or height <= 0:
-            raise self.reject(source, f"camera_info size {width}x{height} is empty")
+            raise self.reject(source, f"camera_info size {width}x{height} is empty", "bad_camera_info")
         info = CameraInfoData(k, int(width), int(height))
         if source == "color_info":
             self.color_info = info
@@ -111,7 +121,7 @@ class HeightmapPipeline:
         self.stats.received["color"] += 1
         rgb = np.asarray(rgb)
         if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
-            raise self.reject("color", f"colour must be HxWx3 uint8 rgb, got {rgb.shape} {rgb.dtype}")
+            raise self.reject("color", f"colour must be HxWx3 uint8 rgb, got {rgb.shape} {rgb.dtype}", "bad_array")
         self._check_size("color", rgb.shape[:2])
         return self._process(self.pairer.add_color(int(stamp_ns), rgb))
 
@@ -120,27 +130,29 @@ class HeightmapPipeline:
         self.stats.received["depth"] += 1
         depth_m = np.asarray(depth_m)
         if depth_m.ndim != 2 or depth_m.dtype.kind != "f":
-            raise self.reject("depth", f"depth must be HxW float metres, got {depth_m.shape} {depth_m.dtype}")
+            raise self.reject("depth", f"depth must be HxW float metres, got {depth_m.shape} {depth_m.dtype}",
+                              "bad_array")
         self._check_size("depth", depth_m.shape)
         with np.errstate(invalid="ignore"):
             valid = np.count_nonzero((depth_m > 0) & (depth_m < np.inf))
         fraction = valid / depth_m.size
         if fraction < self.min_valid_depth_fraction:
             raise self.reject("depth", f"only {100 * fraction:.1f}% of depth pixels have a return (0/NaN elsewhere); "
-                                       f"need {100 * self.min_valid_depth_fraction:.1f}%")
+                                       f"need {100 * self.min_valid_depth_fraction:.1f}%", "blind_depth")
         return self._process(self.pairer.add_depth(int(stamp_ns), depth_m))
 
     def _check_size(self, source: str, shape: tuple[int, int]) -> None:
         if self.color_info is None:
-            raise self.reject(source, "no colour camera_info received yet; cannot project")
+            raise self.reject(source, "no colour camera_info received yet; cannot project", "no_camera_info")
         expected = (self.color_info.height, self.color_info.width)
         if tuple(shape) != expected:
             raise self.reject(source, f"{source} is {shape[1]}x{shape[0]} but the colour camera_info says "
-                                      f"{expected[1]}x{expected[0]} (depth must be aligned to colour)")
+                                      f"{expected[1]}x{expected[0]} (depth must be aligned to colour)",
+                              "size_mismatch")
         if source == "depth" and self.depth_info is not None and \
                 (self.depth_info.height, self.depth_info.width) != expected:
             raise self.reject(source, f"aligned depth camera_info is {self.depth_info.width}x{self.depth_info.height}, "
-                                      f"colour's is {expected[1]}x{expected[0]}")
+                                      f"colour's is {expected[1]}x{expected[0]}", "size_mismatch")
 
     def _process(self, pair) -> HeightmapData | None:
         if pair is None:
@@ -150,7 +162,7 @@ class HeightmapPipeline:
                                                     self.workspace, self.resolution_m)
         except ValueError as error:
             # e.g. the camera_info changed size between the two frames of the pair
-            raise self.reject("pair", str(error)) from error
+            raise self.reject("pair", str(error), "pair_failed") from error
         self.stats.heightmaps += 1
         return HeightmapData(color=color_hm, height=height_hm, resolution=self.resolution_m,
                              workspace=self.workspace, stamp_ns=pair.stamp_ns)

@@ -15,7 +15,7 @@ from std_msgs.msg import Header
 from vpg_interfaces.msg import Heightmap
 
 from .cell_config import Workspace, pose_to_matrix
-from .frame_pipeline import FrameRejected, HeightmapPipeline, SOURCES
+from .frame_pipeline import KINDS, SOURCES, FrameRejected, HeightmapPipeline
 from .ros_conversions import camera_info_to_k, depth_image_to_m, heightmap_to_msg, image_to_numpy, stamp_to_ns
 
 # The sim cell's values (config/sim_cell.yaml "/**"), so the node runs with no arguments.
@@ -91,7 +91,7 @@ class HeightmapNode(Node):
         try:
             k = camera_info_to_k(msg)
         except ValueError as error:
-            self._warn(self.pipeline.reject_unreadable(source, str(error)))
+            self._warn(self.pipeline.reject_unreadable(source, str(error), "bad_camera_info"))
             return
         self._guarded(source, self.pipeline.set_camera_info, source, k, int(msg.width), int(msg.height))
 
@@ -121,7 +121,7 @@ class HeightmapNode(Node):
             self._warn(rejection)
         except Exception as error:  # a bug must cost one frame, not the node
             self.get_logger().error(f"unexpected failure on a {source} message: {error!r}", throttle_duration_sec=5.0)
-            self.pipeline.reject(source, f"internal error {error!r}")
+            self.pipeline.reject(source, f"internal error {error!r}", "internal")
         return None
 
     def _warn(self, rejection: FrameRejected) -> None:
@@ -159,6 +159,8 @@ class HeightmapNode(Node):
         for source in SOURCES:
             values[f"received_{source}"] = stats.received[source]
             values[f"rejected_{source}"] = stats.rejected[source]
+        for kind in KINDS:
+            values[f"rejected_as_{kind}"] = stats.rejected_kinds[kind]
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         self.diagnostics_pub.publish(DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()),
                                                      status=[status]))
