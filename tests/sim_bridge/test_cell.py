@@ -71,9 +71,9 @@ def test_gripper_opens_closes_and_reports_width(cell):
     assert cell.wait_gripper() == pytest.approx(0.110, abs=5e-4)
 
 
-def grasp_and_carry(cell, case, yaw):
+def grasp_and_carry(cell, case, yaw, rest_s=0.0):
     cell.reset_scene(test_case=str(case))
-    cell.step(int(2.5 / cell.time_step_s))  # the resting cube falls asleep: the fingers must wake it
+    cell.step(int(rest_s / cell.time_step_s))
     cell.set_joint_positions_now(SEED_Q)
     move_tcp(cell, [-0.5, 0.0, 0.15], yaw, 1.0)
     cell.command_gripper(0.11)
@@ -89,7 +89,8 @@ def grasp_and_carry(cell, case, yaw):
 
 
 def test_grasped_cube_is_lifted_and_carried(cell, lone_cube_case):
-    width, offset = grasp_and_carry(cell, lone_cube_case, yaw=0.3)
+    # After 2.5 s at rest the cube sleeps: the closing fingers must wake it.
+    width, offset = grasp_and_carry(cell, lone_cube_case, yaw=0.3, rest_s=2.5)
     assert 0.045 < width < 0.075
     assert np.linalg.norm(offset[:2]) < 0.01 and abs(offset[2]) < 0.03
 
