@@ -17,7 +17,7 @@ import logging
 import numpy as np
 
 from vpg_perception.cell_config import CellConfig, find_config_dir, load_cell_config, read_node_parameters
-from vpg_perception.heightmap import HeightmapData, compute_heightmap
+from vpg_perception.heightmap import HeightmapData, compute_heightmap, depth_mm_to_m
 
 LOG = logging.getLogger(__name__)
 PUSH, GRASP = 0, 1
@@ -106,7 +106,10 @@ class InProcessCell:
     def observe(self) -> HeightmapData:
         """Render the camera now and project it (heightmap_node's job); cached until the next step."""
         if self._latest is None:
+            from vpg_sim_bridge.camera import depth_to_millimetres
             color, depth = self.sim.render_camera()
+            # The graph's camera publishes 16UC1 millimetres (as a RealSense does): quantise the same way.
+            depth = depth_mm_to_m(depth_to_millimetres(depth))
             cam = self.config.camera
             color_hm, height_hm = compute_heightmap(color, depth, cam.intrinsics, cam.pose_matrix,
                                                     self.config.workspace, self.config.heightmap_resolution)
@@ -140,8 +143,8 @@ class InProcessCell:
             self._recover(arm)
             self._latest = None
             after = self.observe()
-            changed, _ = rewards.change_detected(before.height, after.height, False)
-            return CellStep(False, f"{name} failed: {error}", False, changed, 0.0, 0.0, self.objects_left(),
+            # As the executor's action result: a failed primitive reports no grasp and no change.
+            return CellStep(False, f"{name} failed: {error}", False, False, 0.0, 0.0, self.objects_left(),
                             before, after, None)
         self._latest = None
         after = self.observe()

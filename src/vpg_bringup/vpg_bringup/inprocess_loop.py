@@ -141,8 +141,9 @@ def run_episode(cell: InProcessCell, policy: InProcessPolicy, scenario: str, num
     """One run, as ``run_loop.run_episode`` but in-process; ``train`` learns after every action.
 
     ``learn_from_failures``: a primitive the executor refused or that failed while moving (say a
-    grasp blocked on the way down) is learnt as what it achieved (no grasp; a change only if the
-    heightmaps say so) instead of being dropped, so the policy stops choosing it.
+    grasp blocked on the way down) is learnt as a failure (no grasp, no change, reward 0) instead
+    of being dropped as the graph's policy_node does (the executor publishes no Transition then),
+    so the policy learns to stop choosing it.
     ``on_step(record, outcome, step, choice)`` is called after each action.
     """
     started = time.monotonic()

@@ -1,0 +1,23 @@
+"""The in-process path and the node graph give the same transitions for the same seed and weights."""
+import pathlib
+
+import pytest
+
+from vpg_bringup.inprocess_compare import agree, graph_steps, inprocess_steps
+
+REPO = pathlib.Path(__file__).resolve().parents[2]
+WEIGHTS = REPO / "weights" / "vpg_default.pt"
+
+
+@pytest.mark.slow
+@pytest.mark.ros
+@pytest.mark.timeout(420)
+@pytest.mark.skipif(not WEIGHTS.is_file(), reason="needs the shipped weights/vpg_default.pt")
+def test_graph_and_inprocess_agree_on_a_seeded_scene():
+    """The first transition of a seeded scene agrees (action and outcome). Later ones may not: the
+    graph's arm starts each trajectory when the message arrives, a few simulated milliseconds off
+    the in-process start, and contact-rich physics amplifies that (docs/results.md shows a run)."""
+    ours = inprocess_steps(WEIGHTS, "vpg", num_objects=3, seed=0, steps=1)
+    theirs = graph_steps(WEIGHTS, "vpg", num_objects=3, seed=0, steps=1)
+    assert len(ours) == len(theirs) == 1
+    assert agree(ours[0], theirs[0]), f"in-process {ours[0]} vs graph {theirs[0]}"
