@@ -269,12 +269,13 @@ class SimCell:
     def _command_arm(self, q: np.ndarray, qd: np.ndarray) -> None:
         # One call per joint: only setJointMotorControl2 takes maxVelocity, which holds the UR speed
         # limit (180 deg/s) however far a target jumps.
-        p, limit = self._p, self.limits.velocity_rad_s
-        for joint, target, velocity, effort in zip(self._arm_joints, q, qd, self.physics.joint_efforts_nm):
-            p.setJointMotorControl2(self._robot, joint, p.POSITION_CONTROL, targetPosition=float(target),
-                                    targetVelocity=float(np.clip(velocity, -limit, limit)), force=effort,
-                                    positionGain=self.physics.joint_position_gain,
-                                    velocityGain=self.physics.joint_velocity_gain, maxVelocity=limit)
+        limit = self.limits.velocity_rad_s
+        set_motor, mode = self._p.setJointMotorControl2, self._p.POSITION_CONTROL
+        kp, kd = self.physics.joint_position_gain, self.physics.joint_velocity_gain
+        velocities = np.clip(qd, -limit, limit).tolist()
+        for joint, target, velocity, effort in zip(self._arm_joints, q.tolist(), velocities, self.physics.joint_efforts_nm):
+            set_motor(self._robot, joint, mode, targetPosition=target, targetVelocity=velocity, force=effort,
+                      positionGain=kp, velocityGain=kd, maxVelocity=limit)
 
     def joint_positions(self) -> np.ndarray:
         """Arm joint positions (6,), rad, in the config's joint order."""
