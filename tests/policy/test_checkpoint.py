@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from synthetic import block_scene, empty_scene
+from vpg_policy.synthetic import block_scene, empty_scene
 from vpg_policy.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from vpg_policy.config import PolicyConfig
 from vpg_policy.records import GRASP, PUSH, Transition

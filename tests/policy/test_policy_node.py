@@ -16,7 +16,7 @@ from vpg_interfaces.msg import Heightmap, Transition as TransitionMsg  # noqa: E
 from vpg_interfaces.srv import SelectAction  # noqa: E402
 
 from conftest import spin_until, wait_for_future  # noqa: E402
-from synthetic import block_scene  # noqa: E402
+from vpg_policy.synthetic import block_scene  # noqa: E402
 from vpg_perception.cell_config import load_cell_config  # noqa: E402
 from vpg_perception.ros_conversions import heightmap_to_msg  # noqa: E402
 

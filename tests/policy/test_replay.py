@@ -3,7 +3,7 @@ index is the one replayed (no off-by-one), compact shared frames."""
 import numpy as np
 import pytest
 
-from synthetic import block_scene
+from vpg_policy.synthetic import block_scene
 from vpg_policy.records import GRASP, PUSH, Transition
 from vpg_policy.replay import ReplayBuffer
 

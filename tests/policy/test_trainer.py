@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import torch
 
-from synthetic import block_scene, empty_scene
+from vpg_policy.synthetic import block_scene, empty_scene
 from vpg_policy.config import PolicyConfig
 from vpg_policy.records import GRASP, PUSH, Transition
 from vpg_policy.trainer import Trainer, immediate_reward, pixel_huber_loss

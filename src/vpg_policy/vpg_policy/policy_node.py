@@ -141,7 +141,10 @@ class PolicyNode(Node):
         self.stop.set()
         self.trainer_thread.join(timeout=5.0)
         if self.params["training"] and self.params["checkpoint_dir"] and self.core.iteration > 0:
-            self.core.save()
+            try:
+                self.core.save()
+            except OSError as error:
+                self.get_logger().error(f"final checkpoint not saved: {error}")
         return super().destroy_node()
 
 

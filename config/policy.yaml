@@ -1,0 +1,52 @@
+# policy_node parameters (vpg_policy): the Q-networks, exploration, learning and checkpoints.
+# Loaded after sim_cell.yaml / real_cell.yaml (the cell geometry comes from there and from each
+# Heightmap message). The node's declared defaults are these same values.
+policy_node:
+  ros__parameters:
+    # fast: the small CPU FCN pair (default); densenet: the paper's DenseNet-121 trunks at 640x640
+    # (tens of seconds to minutes per decision on a 2-core CPU: for comparison or a GPU).
+    network: fast
+    # vpg (push + grasp Q-learning) | reactive (push = change, grasp = success, supervised)
+    # | grasping_only (one grasp FCN, supervised); "grasping-only" is accepted too.
+    method: vpg
+    # Rotated Q maps per primitive: rotation i is a yaw of i * 2 pi / num_rotations rad.
+    num_rotations: 16
+    # Q-learning target r + discount * max Q(s').
+    discount: 0.5
+    # SGD. The paper's lr 1e-4 was for ImageNet-pretrained DenseNets; the from-scratch fast net
+    # learned nothing in 200 steps at 1e-4 and reliably at 1e-3 (docs/benchmarks.md). Use 0.0001
+    # with network: densenet.
+    learning_rate: 0.001
+    momentum: 0.9
+    weight_decay: 0.00002
+    # Epsilon-greedy primitive choice in training: max(explore_start * explore_decay^iteration, explore_end).
+    explore_start: 0.5
+    explore_end: 0.1
+    explore_decay: 0.9998
+    # Act only on cells at or near objects (height > mask_height_m, dilated by mask_dilation_m).
+    use_object_mask: false
+    mask_height_m: 0.01
+    mask_dilation_m: 0.02
+    # Prioritised replay: transitions kept (about 250 KB each) and the power-law exponent.
+    replay_capacity: 4000
+    replay_power: 2.0
+    huber_delta: 1.0
+    seed: 1234
+    # cpu | cuda | auto (CUDA when present, never required).
+    device: auto
+    num_threads: 2
+    # Checkpoint to start from and to return to on /vpg/reset_weights ("" = seeded initial weights).
+    weights: ""
+    # Learn online from /vpg/transitions (training mode).
+    training: false
+    # Where training saves latest.pt every save_interval iterations (and at shutdown); "" = never.
+    checkpoint_dir: ""
+    save_interval: 50
+    # Start from checkpoint_dir/latest.pt (optimiser, iteration and replay too) when it exists.
+    resume: false
+    # select_action refuses a heightmap received longer ago than this, seconds (0 = no limit).
+    max_heightmap_age_s: 10.0
+    # Recent heightmaps kept by stamp to rebuild training samples from Transition messages.
+    heightmap_buffer: 16
+    # Publish /vpg/q_maps/push and /vpg/q_maps/grasp (rgb8 heat maps of the best rotation).
+    publish_q_maps: true
