@@ -115,6 +115,9 @@ class MirrorRenderer:
 
 
 def _render_worker(conn, camera: CameraModel, settings: RenderSettings) -> None:
+    # Ctrl-C reaches the whole process group; the parent decides when this worker ends.
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     renderer = MirrorRenderer(camera, settings)
     try:
         while True:
