@@ -80,12 +80,14 @@ def split_holdout(samples: list[BagSample], fraction: float) -> tuple[list[BagSa
     return samples[:cut], samples[cut:]
 
 
-def load_bags(paths: Iterable[pathlib.Path], fraction: float) -> tuple[list[BagSample], list[BagSample], dict]:
-    """Train and held-out samples over several bags (each split by ``split_holdout``) and counts."""
+def load_bags(paths: Iterable[pathlib.Path], fraction: float,
+              max_transitions: int | None = None) -> tuple[list[BagSample], list[BagSample], dict]:
+    """Train and held-out samples over several bags (each split by ``split_holdout``, after keeping
+    only its first ``max_transitions`` samples when given) and counts per bag."""
     train, held, counts = [], [], {}
     for path in paths:
         loaded = load_bag(path)
-        a, b = split_holdout(loaded.samples, fraction)
+        a, b = split_holdout(loaded.samples[:max_transitions] if max_transitions else loaded.samples, fraction)
         train += a
         held += b
         counts[str(path)] = {"heightmaps": loaded.heightmaps, "transitions": loaded.transitions,

@@ -98,7 +98,7 @@ def train_offline(args) -> int:
 
     args.out.mkdir(parents=True, exist_ok=True)
     try:
-        train, held, counts = load_bags(args.bags, args.holdout)
+        train, held, counts = load_bags(args.bags, args.holdout, args.max_transitions)
     except (FileNotFoundError, ValueError) as error:
         print(f"vpg train: {error}", file=sys.stderr)
         return 2

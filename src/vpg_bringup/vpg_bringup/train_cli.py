@@ -41,6 +41,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="train offline on the transitions recorded in these MCAP bags")
     parser.add_argument("--weights", type=pathlib.Path, help="--bags: start from this checkpoint")
     parser.add_argument("--epochs", type=int, default=3, help="--bags: passes over the training part")
+    parser.add_argument("--max-transitions", type=int, metavar="N",
+                        help="--bags: use only the first N transitions of each bag")
     parser.add_argument("--holdout", type=float, default=0.25,
                         help="--bags: fraction of each bag's transitions (its last ones) held back for testing")
     return parser
