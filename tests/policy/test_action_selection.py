@@ -1,5 +1,6 @@
 """Q peak -> primitive, cell, rotation, base_link tool pose and angle; the rotation convention
 end to end (the network sees the jaws' closing direction as image +column); the object mask."""
+import vpg_policy  # noqa: F401  first: it sets passive OpenMP waits before torch loads (5x on a shared CPU)
 import math
 
 import numpy as np

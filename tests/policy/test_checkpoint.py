@@ -1,5 +1,6 @@
 """Checkpoints: atomic round trip that resumes training exactly; damaged, tampered, foreign and
 wrong-architecture files are refused with a clear error."""
+import vpg_policy  # noqa: F401  first: it sets passive OpenMP waits before torch loads (5x on a shared CPU)
 import pathlib
 
 import numpy as np

@@ -13,7 +13,7 @@ CELL = load_cell_config()
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(900)  # 27 s at load 4 on the 2-core VM (with passive OpenMP waits, conftest.py)
+@pytest.mark.timeout(900)  # 27 s at load 4 on the 2-core VM (passive OpenMP waits: vpg_policy imported before torch)
 def test_trainer_learns_to_grasp_the_block_not_the_table():
     trainer = Trainer(PolicyConfig())
     kwargs = dict(workspace=CELL.workspace, resolution_m=CELL.heightmap_resolution, eval_scenes=10, decoy=True)

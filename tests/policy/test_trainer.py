@@ -1,4 +1,5 @@
 """Q-learning targets, the executed-pixel Huber loss and the baselines' labels on hand-made cases."""
+import vpg_policy  # noqa: F401  first: it sets passive OpenMP waits before torch loads (5x on a shared CPU)
 import numpy as np
 import pytest
 import torch
