@@ -38,9 +38,10 @@ def _digest(value: Any, h: "hashlib._Hash") -> None:
         for item in value:
             _digest(item, h)
     elif isinstance(value, torch.Tensor):
-        t = value.detach().cpu().contiguous()
+        t = value.detach().cpu()
         h.update(f"t{t.dtype}{tuple(t.shape)}".encode())
-        h.update(t.view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+        # Logical element order, whatever the memory format (channels_last weights included).
+        h.update(t.contiguous().reshape(-1).view(torch.uint8).numpy().tobytes() if t.numel() else b"")
     else:
         h.update(b"v" + repr(value).encode())
 
