@@ -92,7 +92,9 @@ def test_sim_node_graph(sim_node, rclpy_node):
     table_mm = np.frombuffer(depth.data, np.uint16).reshape(480, 640)[5, 5]
     assert table_mm == 700
     assert list(info.k)[0] == pytest.approx(618.62) and info.width == 640
-    assert any(d.header.stamp == color.header.stamp for d in depths.msgs[-5:])
+    # Colour and depth of one render share a stamp; the two topics need not arrive in step.
+    depth_stamps = {(d.header.stamp.sec, d.header.stamp.nanosec) for d in depths.msgs}
+    assert any((c.header.stamp.sec, c.header.stamp.nanosec) in depth_stamps for c in colors.msgs[-5:])
 
     response = wait_for_future(node, reset.call_async(ResetScene.Request(num_objects=5, seed=3)), timeout_s=60.0)
     assert response.success and response.objects_in_workspace == 5, response.message
