@@ -33,7 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="examples:\n  vpg launch sim\n  vpg launch sim --record demo --test-case "
                "../shared/vpg_objects/test-cases/test-10-obj-00.txt\n  vpg launch sim --isolated --nodes sim_node,heightmap_node")
     parser.add_argument("graph", help="graph name under config/graphs (sim, real, ...) or a graph YAML path")
-    parser.add_argument("--record", metavar="NAME", help="record the run to bags/NAME.mcap (executor_node)")
+    parser.add_argument("--record", metavar="NAME", help="record the run to <repo>/bags/NAME.mcap (executor_node)")
     parser.add_argument("--test-case", metavar="FILE", help="start the simulated cell with this upstream test case")
     parser.add_argument("--param", "-p", action="append", default=[], metavar="NODE:NAME=VALUE",
                         help="override one node parameter (repeatable), e.g. policy_node:device=cuda")
@@ -90,7 +90,8 @@ def child_specs(graph: GraphSpec, args: argparse.Namespace, config_dir: pathlib.
                 override_dir: pathlib.Path) -> list[ChildSpec]:
     overrides = parse_overrides(args.param)
     if args.record:
-        overrides.setdefault("executor_node", {}).update(record=True, record_name=args.record)
+        overrides.setdefault("executor_node", {}).update(record=True, record_name=args.record,
+                                                         record_dir=str(config_dir.parent / "bags"))
     if args.test_case:
         overrides.setdefault("sim_node", {})["test_case"] = str(pathlib.Path(args.test_case).resolve())
     selected = graph.nodes
