@@ -114,7 +114,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if rows:
         print(f"vpg train: resuming at iteration {iteration}, episode {episode}", file=sys.stderr)
-    params = [f"policy_node:method={args.method}", "policy_node:training=true",
+    # weights= (empty): train from the seeded initial network, not from config/policy.yaml's shipped weights.
+    params = [f"policy_node:method={args.method}", "policy_node:training=true", "policy_node:weights=",
               f"policy_node:checkpoint_dir={(args.out / 'checkpoints').resolve()}", "policy_node:resume=true"]
     stop = {"requested": False}
     signal.signal(signal.SIGTERM, lambda *_: stop.update(requested=True))
