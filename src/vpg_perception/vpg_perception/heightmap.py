@@ -253,6 +253,8 @@ class HeightmapProjector:
         # Points that failed a test go to one spare cell past the grid instead of being compacted
         # out: most crop pixels pass, so this is cheaper than gathering the ones that do.
         np.putmask(cell, ~keep, n_cells)
+        if self._depth_orders_height and depth_m.dtype == np.float32 and depth_m.size <= 1 << _PIXEL_BITS:
+            return self._top_by_depth_keys(color, depth_m, crop, crop_shape, cell)
         # z holds heights, or depths where the nearest point is the highest (then min, not max).
         reduce, start = (np.minimum, np.inf) if self._depth_orders_height else (np.maximum, -np.inf)
         top = np.full(n_cells + 1, start)
@@ -273,6 +275,49 @@ class HeightmapProjector:
         # Unseen cells hold -inf, which the clip at 0 turns into the required 0.
         height_hm = np.maximum(top - self.workspace[2, 0], 0.0).astype(np.float32).reshape(rows, cols)
         return color_hm, height_hm
+
+    def _top_by_depth_keys(self, color: np.ndarray, depth_m: np.ndarray, crop: tuple[slice, slice],
+                           crop_shape: tuple[int, int], cell: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The nearest point per cell and its pixel in one reduction (axis-aligned camera, float32 depth).
+
+        A positive float32's bit pattern orders like its value, so ``bits << 20 | (2**20 - 1 - pixel)``
+        is an int64 whose minimum per cell is the nearest depth and, on a tie, the later pixel in
+        image order: the same winner as the general path, without the second pass that finds it.
+        """
+        rows, cols = self.shape
+        n_cells = rows * cols
+        height, width = self.image_shape
+        keys = np.ascontiguousarray(depth_m[crop]).view(np.int32).astype(np.int64).reshape(-1)
+        keys <<= _PIXEL_BITS
+        keys |= self._reversed_pixel_index(crop, crop_shape)
+        top = np.full(n_cells + 1, np.iinfo(np.int64).max, dtype=np.int64)
+        np.minimum.at(top, cell, keys)
+        top = top[:n_cells]
+        seen = top != np.iinfo(np.int64).max
+        pixel = _PIXEL_MASK - (top & _PIXEL_MASK)
+        pixel[~seen] = height * width  # the black pixel appended below
+        depth = (top >> _PIXEL_BITS).astype(np.int32).view(np.float32)
+        rgb = np.append(np.ascontiguousarray(color).view(_RGB).reshape(-1), np.zeros(1, dtype=_RGB))
+        color_hm = rgb[pixel].view(np.uint8).reshape(rows, cols, 3)
+        z = depth.astype(np.float64) * self._z_a[0, 0] + self._z_b
+        height_hm = np.where(seen, np.maximum(z - self.workspace[2, 0], 0.0), 0.0).astype(np.float32)
+        return color_hm, height_hm.reshape(rows, cols)
+
+    def _reversed_pixel_index(self, crop: tuple[slice, slice], crop_shape: tuple[int, int]) -> np.ndarray:
+        """``2**20 - 1 - (row * width + col)`` of every crop pixel, flat; cached for the last crop."""
+        key = (crop[0].start, crop[1].start, crop_shape)
+        if getattr(self, "_pixel_key", None) != key:
+            width = self.image_shape[1]
+            rows = np.arange(crop[0].start, crop[0].start + crop_shape[0], dtype=np.int64)
+            columns = np.arange(crop[1].start, crop[1].start + crop_shape[1], dtype=np.int64)
+            self._pixel_index = (_PIXEL_MASK - (rows[:, None] * width + columns[None, :])).reshape(-1)
+            self._pixel_key = key
+        return self._pixel_index
+
+
+# Pixel indices of images up to 2**20 pixels (1280 x 800) fit below the depth bits of a sort key.
+_PIXEL_BITS = 20
+_PIXEL_MASK = np.int64((1 << _PIXEL_BITS) - 1)
 
 
 def _compact(values: np.ndarray) -> np.ndarray:
