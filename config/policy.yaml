@@ -36,7 +36,7 @@ policy_node:
     device: auto
     num_threads: 2
     # Checkpoint to start from and to return to on /vpg/reset_weights ("" = seeded initial weights).
-    weights: weights/vpg_default.pt
+    weights: ""
     # Learn online from /vpg/transitions (training mode).
     training: false
     # Where training saves latest.pt every save_interval iterations (and at shutdown); "" = never.
