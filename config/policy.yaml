@@ -36,7 +36,9 @@ policy_node:
     device: auto
     num_threads: 2
     # Checkpoint to start from and to return to on /vpg/reset_weights ("" = seeded initial weights).
-    weights: ""
+    # Relative paths: from the working directory, else from the repository. The shipped policy was
+    # trained with the object mask on: evaluate and demo turn it on from the checkpoint's settings.
+    weights: weights/vpg_default.pt
     # Learn online from /vpg/transitions (training mode).
     training: false
     # Where training saves latest.pt every save_interval iterations (and at shutdown); "" = never.

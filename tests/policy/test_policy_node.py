@@ -103,7 +103,8 @@ def test_select_action_round_trip_and_malformed_input(node_processes, rclpy_node
 
 
 def test_training_from_transition_stamps_and_reset(node_processes, rclpy_node, tmp_path):
-    proc = start_policy(node_processes, "training:=true", f"checkpoint_dir:={tmp_path}", "save_interval:=1")
+    proc = start_policy(node_processes, "weights:=''", "training:=true", f"checkpoint_dir:={tmp_path}",
+                        "save_interval:=1")
     client = rclpy_node.create_client(SelectAction, "/vpg/select_action")
     reset = rclpy_node.create_client(Trigger, "/vpg/reset_weights")
     publisher = rclpy_node.create_publisher(Heightmap, "/vpg/heightmap", 10)

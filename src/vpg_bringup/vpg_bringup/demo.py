@@ -31,7 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from vpg_bringup.evaluate_cli import default_test_case_dir, evaluate_scenarios, write_reports
+    from vpg_bringup.evaluate_cli import default_test_case_dir, evaluate_scenarios, policy_params, write_reports
     from vpg_bringup.graph_client import GraphClient, GraphUnavailable
     from vpg_bringup.graph_process import launched_graph
     from vpg_perception.cell_config import find_config_dir
@@ -47,7 +47,8 @@ def main(argv: list[str] | None = None) -> int:
           file=sys.stderr, flush=True)
     with open(args.graph_log, "w") as log_stream:
         try:
-            with launched_graph("sim", params=["policy_node:training=false"], record=record, log_stream=log_stream):
+            with launched_graph("sim", params=policy_params(argparse.Namespace(weights=None, method="vpg")),
+                                record=record, log_stream=log_stream):
                 client = GraphClient()
                 try:
                     client.wait_for_graph(timeout_s=180)

@@ -64,12 +64,34 @@ def scenarios_of(args) -> list[tuple[str, int, str]]:
     return scenarios
 
 
+SHIPPED_WEIGHTS = pathlib.Path("weights/vpg_default.pt")
+# Action-selection settings a checkpoint was trained with, which testing must use too.
+TESTED_SETTINGS = ("use_object_mask", "mask_height_m", "mask_dilation_m")
+
+
+def shipped_weights() -> pathlib.Path:
+    from vpg_perception.cell_config import find_config_dir
+    return find_config_dir().parent / SHIPPED_WEIGHTS
+
+
+def checkpoint_settings(path: pathlib.Path) -> dict:
+    """The stored policy settings of a vpg_policy checkpoint ({} when it has none)."""
+    import torch
+    try:
+        stored = torch.load(path, map_location="cpu", weights_only=True).get("config", {})
+    except Exception as error:  # noqa: BLE001 - any unreadable file gets the same clear message
+        raise FileNotFoundError(f"cannot read checkpoint {path}: {error}") from error
+    return {k: stored[k] for k in TESTED_SETTINGS if k in stored}
+
+
 def policy_params(args) -> list[str]:
-    params = [f"policy_node:method={args.method}", "policy_node:training=false"]
-    if args.weights:
-        if not args.weights.is_file():
-            raise FileNotFoundError(f"--weights {args.weights} does not exist")
-        params.append(f"policy_node:weights={args.weights.resolve()}")
+    weights = args.weights or shipped_weights()
+    if not weights.is_file():
+        raise FileNotFoundError(f"weights {weights} do not exist")
+    params = [f"policy_node:method={args.method}", "policy_node:training=false",
+              f"policy_node:weights={weights.resolve()}"]
+    params += [f"policy_node:{k}={str(v).lower() if isinstance(v, bool) else v}"
+               for k, v in checkpoint_settings(weights).items()]
     return params
 
 

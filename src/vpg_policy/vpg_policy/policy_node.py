@@ -4,6 +4,7 @@ resets its weights on /vpg/reset_weights. The work is done by PolicyCore (no ROS
 from __future__ import annotations
 
 import dataclasses
+import os
 import queue
 import threading
 
@@ -23,8 +24,21 @@ from .config import PolicyConfig
 from .policy_core import PolicyCore, PolicyUnavailable
 from .records import GRASP, PUSH
 
-NODE_PARAMETERS = {"weights": "", "checkpoint_dir": "", "resume": False, "training": False,
+NODE_PARAMETERS = {"weights": "weights/vpg_default.pt", "checkpoint_dir": "", "resume": False, "training": False,
                    "max_heightmap_age_s": 10.0, "save_interval": 50, "heightmap_buffer": 16, "publish_q_maps": True}
+
+
+def resolve_weights_path(path: str) -> str:
+    """A relative ``weights`` path is taken from the working directory, else from the repository
+    (so the shipped default works wherever the node is started); "" stays "" (seeded weights)."""
+    if not path or os.path.isabs(path) or os.path.exists(path):
+        return path
+    try:
+        from vpg_perception.cell_config import find_config_dir
+        candidate = find_config_dir().parent / path
+    except FileNotFoundError:
+        return path
+    return str(candidate) if candidate.exists() else path
 
 
 def heightmap_size_px() -> int:
@@ -42,7 +56,7 @@ class PolicyNode(Node):
         p = {name: self.declare_parameter(name, default).value for name, default in NODE_PARAMETERS.items()}
         self.params = p
         self.core = PolicyCore(PolicyConfig.from_mapping(values), heightmap_size_px(), p["heightmap_buffer"],
-                               p["weights"], p["checkpoint_dir"], p["resume"])
+                               resolve_weights_path(p["weights"]), p["checkpoint_dir"], p["resume"])
         self.get_logger().info(f"{self.core.config.architecture()} on {self.core.trainer.device}, "
                                f"training={p['training']}, iteration {self.core.iteration}")
         self.train_queue: "queue.Queue" = queue.Queue(maxsize=32)
