@@ -87,7 +87,7 @@ def checkpoint_settings(path: pathlib.Path) -> dict:
 def policy_params(args) -> list[str]:
     weights = args.weights or shipped_weights()
     if not weights.is_file():
-        raise FileNotFoundError(f"weights {weights} do not exist")
+        raise FileNotFoundError(f"weights file {weights} does not exist")
     params = [f"policy_node:method={args.method}", "policy_node:training=false",
               f"policy_node:weights={weights.resolve()}"]
     params += [f"policy_node:{k}={str(v).lower() if isinstance(v, bool) else v}"
