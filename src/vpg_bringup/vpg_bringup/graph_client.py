@@ -13,10 +13,9 @@ from rclpy.action import ActionClient
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 from vpg_interfaces.action import ExecutePrimitive
-from vpg_interfaces.msg import Heightmap, SceneState
+from vpg_interfaces.msg import SceneState
 from vpg_interfaces.srv import ResetScene, SelectAction
 
 from vpg_bringup.episode import StepOutcome
@@ -39,22 +38,14 @@ class GraphClient:
         self.select_client = self.node.create_client(SelectAction, "/vpg/select_action", callback_group=group)
         self.weights_client = self.node.create_client(Trigger, "/vpg/reset_weights", callback_group=group)
         self.execute_client = ActionClient(self.node, ExecutePrimitive, "/vpg/execute", callback_group=group)
-        self.latest_heightmap_ns = 0
         self.objects_left: int | None = None
         self.latest_scene_ns = 0
         self._lock = threading.Lock()
-        self.node.create_subscription(Heightmap, "/vpg/heightmap", self._heightmap_callback,
-                                      QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE),
-                                      callback_group=group)
         self.node.create_subscription(SceneState, "/sim/scene_state", self._scene_callback, 10, callback_group=group)
         self.executor = MultiThreadedExecutor(num_threads=3, context=self.context)
         self.executor.add_node(self.node)
         self._spin_thread = threading.Thread(target=self.executor.spin, daemon=True)
         self._spin_thread.start()
-
-    def _heightmap_callback(self, msg: Heightmap) -> None:
-        with self._lock:
-            self.latest_heightmap_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
     def _scene_callback(self, msg: SceneState) -> None:
         with self._lock:
@@ -77,7 +68,7 @@ class GraphClient:
         return future.result()
 
     def wait_for_graph(self, timeout_s: float = 120.0, need_reset: bool = True) -> None:
-        """Block until the services and the action of the graph are discovered and a heightmap flows."""
+        """Block until the services and the action of the graph are discovered."""
         deadline = time.monotonic() + timeout_s
         waits = [(self.select_client, "/vpg/select_action"), (self.weights_client, "/vpg/reset_weights")]
         if need_reset:
@@ -101,15 +92,6 @@ class GraphClient:
         response = self._call(self.weights_client, Trigger.Request(), timeout_s, "/vpg/reset_weights")
         if not response.success:
             raise RuntimeError(f"/vpg/reset_weights refused: {response.message}")
-
-    def wait_for_heightmap_after(self, stamp_ns: int, timeout_s: float = 60.0) -> int:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            with self._lock:
-                if self.latest_heightmap_ns > stamp_ns:
-                    return self.latest_heightmap_ns
-            time.sleep(0.01)
-        raise GraphUnavailable(f"no new heightmap within {timeout_s:.0f} s: is heightmap_node running?")
 
     def objects_left_after(self, stamp_ns: int, timeout_s: float = 10.0) -> int | None:
         """Objects in the workspace by the first /sim/scene_state newer than ``stamp_ns`` (None: no sim)."""
