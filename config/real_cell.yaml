@@ -8,6 +8,8 @@
     heightmap_resolution: 0.002
     # Replace with the result of your camera calibration: x y z qx qy qz qw.
     camera_pose: [0.524, 0.0, 0.45, 1.0, 0.0, 0.0, 0.0]
+    # Depth correction from calibration: true depth = depth_scale x camera depth (1.0 = none).
+    depth_scale: 1.0
     camera_intrinsics: [615.0, 615.0, 320.0, 240.0]
     camera_width: 640
     camera_height: 480
@@ -54,3 +56,22 @@ executor_node:
                     /camera/camera/color/camera_info, /vpg/heightmap, /joint_states, /onrobot/joint_states,
                     /scaled_joint_trajectory_controller/joint_trajectory,
                     /onrobot/finger_width_controller/commands, /vpg/transitions, /vpg/executed_action]
+
+# `vpg calibrate` on the real cell: see docs/calibration.md. Measure YOUR board and where it sits on
+# the tool before the first run, and try the grid with --dry-run at reduced speed.
+vpg_calibrate:
+  ros__parameters:
+    # TCP grid (base_link, m) on the base side of the workspace, tool down, board turned away from the arm.
+    grid_x_m: [0.33, 0.47]
+    grid_y_m: [-0.12, 0.12]
+    grid_z_m: [-0.205, -0.055]
+    grid_counts: [3, 3, 3]
+    tool_yaw_rad: -1.5708
+    calibration_squares: [5, 4]
+    calibration_square_m: 0.02
+    calibration_target_offset: [0.0, -0.085, 0.17]
+    min_detections: 12
+    # A RealSense D415 at 0.5 m: about 1-2 mm of depth noise per point.
+    max_rms_m: 0.005
+    settle_s: 1.0
+    fit_depth_scale: true

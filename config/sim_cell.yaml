@@ -12,6 +12,8 @@
     # Camera pose in base_link from calibration: x y z qx qy qz qw (optical frame, z forward).
     # Default: 0.7 m straight above the workspace centre, image x along base +x.
     camera_pose: [-0.5, 0.0, 0.7, 1.0, 0.0, 0.0, 0.0]
+    # Depth correction from calibration: true depth = depth_scale x camera depth (1.0 = none).
+    depth_scale: 1.0
     # RealSense colour intrinsics of the original VPG simulation: fx fy cx cy, 640 x 480.
     camera_intrinsics: [618.62, 618.62, 320.0, 240.0]
     camera_width: 640
@@ -49,7 +51,10 @@ sim_node:
     camera_view: config
     # Not set here, so that a plain `-p NAME:=VALUE` (a "/**" value, which a value in this section
     # would beat) still chooses them: default_num_objects (10: the start-up scene and /sim/reset with
-    # num_objects 0), seed (0, of the start-up drop), test_case ("", or a test-case file to start with).
+    # num_objects 0), seed (0, of the start-up drop), test_case ("", or a test-case file to start with),
+    # calibration_target (false: true draws the checkerboard of vpg_calibrate below on the tool) and
+    # true_camera_pose (unset: the camera renders from camera_pose; set, from there, while perception
+    # keeps camera_pose: how `vpg calibrate` is tested).
 
 # The executor (vpg_executor executor_node): UR5 motion limits, primitive geometry, recording.
 executor_node:
@@ -113,3 +118,26 @@ heightmap_node:
     warn_throttle_s: 5.0
     diagnostics_period_s: 1.0
     base_frame: base_link
+
+# `vpg calibrate` (vpg_bringup.calibrate_cli): the tool grid and the target on the tool. Command-line
+# options override these; only the "/**" camera_pose and depth_scale above are ever written.
+vpg_calibrate:
+  ros__parameters:
+    # TCP positions of the grid (base_link, metres: min max) and points per axis; the tool points
+    # down, turned by tool_yaw_rad so the board (on the tool0 -y side) lies away from the arm.
+    grid_x_m: [-0.44, -0.30]
+    grid_y_m: [-0.12, 0.12]
+    grid_z_m: [0.05, 0.2]
+    grid_counts: [3, 3, 3]
+    tool_yaw_rad: 1.5708
+    # Checkerboard: squares along tool0 x and y, square size (m), centre of its camera-facing
+    # surface in tool0 (m). These are the simulated plate's (vpg_perception.calibration_target).
+    calibration_squares: [5, 4]
+    calibration_square_m: 0.02
+    calibration_target_offset: [0.0, -0.085, 0.17]
+    # Refuse (and write nothing) with fewer detections than this, or an RMS residual above max_rms_m.
+    min_detections: 12
+    max_rms_m: 0.002
+    # Wait this long (s, robot clock) after each move before taking the frame.
+    settle_s: 0.3
+    fit_depth_scale: true

@@ -98,6 +98,8 @@ class CellConfig:
     drop_position: tuple[float, float, float]
     tool_length: float
     source: str = ""
+    # Calibrated depth correction: true depth = depth_scale x the camera's depth (1.0 = none).
+    depth_scale: float = 1.0
 
     @property
     def grid_shape(self) -> tuple[int, int]:
@@ -116,6 +118,9 @@ class CellConfig:
         resolution = float(params["heightmap_resolution"])
         if resolution <= 0:
             raise ValueError(f"heightmap_resolution must be positive, got {resolution}")
+        depth_scale = float(params.get("depth_scale", 1.0))
+        if not 0.5 < depth_scale < 2.0:
+            raise ValueError(f"depth_scale must be near 1 (a calibrated correction), got {depth_scale}")
         return cls(
             workspace=Workspace.from_flat(params["workspace"]),
             heightmap_resolution=resolution,
@@ -124,6 +129,7 @@ class CellConfig:
             drop_position=tuple(float(v) for v in params["drop_position"]),
             tool_length=float(params["tool_length"]),
             source=source,
+            depth_scale=depth_scale,
         )
 
 

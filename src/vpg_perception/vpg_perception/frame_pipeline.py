@@ -72,7 +72,8 @@ class HeightmapPipeline:
     """
 
     def __init__(self, camera_pose: np.ndarray, workspace: Workspace, resolution_m: float,
-                 tolerance_ns: int = 0, capacity: int = 8, min_valid_depth_fraction: float = 0.05):
+                 tolerance_ns: int = 0, capacity: int = 8, min_valid_depth_fraction: float = 0.05,
+                 depth_scale: float = 1.0):
         pose = np.asarray(camera_pose, dtype=np.float64)
         if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
             raise ValueError(f"camera_pose must be a finite 4x4 transform, got shape {pose.shape}")
@@ -83,6 +84,9 @@ class HeightmapPipeline:
         if not 0.0 <= min_valid_depth_fraction <= 1.0:
             raise ValueError(f"min_valid_depth_fraction must be in [0, 1], got {min_valid_depth_fraction}")
         self.min_valid_depth_fraction = float(min_valid_depth_fraction)
+        if not 0.5 < depth_scale < 2.0:
+            raise ValueError(f"depth_scale must be near 1 (a calibrated correction), got {depth_scale}")
+        self.depth_scale = float(depth_scale)
         self.pairer = StampPairer(tolerance_ns, capacity)
         self.color_info: CameraInfoData | None = None
         self.depth_info: CameraInfoData | None = None
@@ -158,7 +162,8 @@ class HeightmapPipeline:
         if pair is None:
             return None
         try:
-            color_hm, height_hm = compute_heightmap(pair.color, pair.depth, self.color_info.k, self.camera_pose,
+            depth = pair.depth if self.depth_scale == 1.0 else pair.depth * np.float32(self.depth_scale)
+            color_hm, height_hm = compute_heightmap(pair.color, depth, self.color_info.k, self.camera_pose,
                                                     self.workspace, self.resolution_m)
         except ValueError as error:
             # e.g. the camera_info changed size between the two frames of the pair

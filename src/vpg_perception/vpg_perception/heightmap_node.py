@@ -23,6 +23,7 @@ SIM_DEFAULTS = {
     "workspace": [-0.724, -0.276, -0.224, 0.224, -0.0001, 0.4],
     "heightmap_resolution": 0.002,
     "camera_pose": [-0.5, 0.0, 0.7, 1.0, 0.0, 0.0, 0.0],
+    "depth_scale": 1.0,
 }
 NODE_DEFAULTS = {
     "pairing_tolerance_s": 0.01,
@@ -66,7 +67,8 @@ class HeightmapNode(Node):
         return HeightmapPipeline(
             pose_to_matrix(value("camera_pose")), Workspace.from_flat(value("workspace")),
             value("heightmap_resolution"), tolerance_ns=int(round(value("pairing_tolerance_s") * 1e9)),
-            capacity=max(2, value("sensor_queue_depth")), min_valid_depth_fraction=value("min_valid_depth_fraction"))
+            capacity=max(2, value("sensor_queue_depth")), min_valid_depth_fraction=value("min_valid_depth_fraction"),
+            depth_scale=float(value("depth_scale")))
 
     def parameters_callback(self, params: list[Parameter]) -> SetParametersResult:
         values = {name: self.get_parameter(name).value for name in SIM_DEFAULTS}
@@ -74,7 +76,8 @@ class HeightmapNode(Node):
         tolerance = next((p.value for p in params if p.name == "pairing_tolerance_s"), 0.0)
         try:
             HeightmapPipeline(pose_to_matrix(values["camera_pose"]), Workspace.from_flat(values["workspace"]),
-                              values["heightmap_resolution"], tolerance_ns=int(round(tolerance * 1e9)))
+                              values["heightmap_resolution"], tolerance_ns=int(round(tolerance * 1e9)),
+                              depth_scale=float(values["depth_scale"]))
         except (ValueError, TypeError) as error:
             return SetParametersResult(successful=False, reason=str(error))
         return SetParametersResult(successful=True)

@@ -18,6 +18,7 @@ import numpy as np
 import pybullet
 from pybullet_utils import bullet_client
 
+from vpg_perception.calibration_target import CheckerboardTarget
 from vpg_perception.cell_config import CellConfig, find_config_dir, read_node_parameters
 from vpg_sim_bridge.camera import RenderSettings, matrix_to_quaternion
 from vpg_sim_bridge.gripper import Gripper
@@ -80,8 +81,19 @@ class SimCell:
 
     def __init__(self, config: CellConfig, time_step_s: float = 1.0 / 240.0,
                  physics: PhysicsSettings = PhysicsSettings(), drop: DropSettings = DropSettings(),
-                 render: RenderSettings = RenderSettings(), shared_params: dict | None = None):
+                 render: RenderSettings = RenderSettings(), shared_params: dict | None = None,
+                 calibration_target: CheckerboardTarget | None = None,
+                 true_camera_pose: Sequence[float] | None = None):
+        """``calibration_target``: draw that checkerboard on the tool (for ``vpg calibrate``; off in
+        normal scenes). ``true_camera_pose`` (x y z qx qy qz qw in base_link): where the simulated
+        camera really is, when that differs from ``config``'s (calibrated) camera_pose; None = the same."""
         self.config = config
+        self.calibration_target = calibration_target
+        self.camera = config.camera
+        if true_camera_pose is not None and len(true_camera_pose) > 0:
+            if len(true_camera_pose) != 7:
+                raise ValueError(f"true_camera_pose needs 7 numbers (x y z qx qy qz qw), got {len(true_camera_pose)}")
+            self.camera = dataclasses.replace(config.camera, pose_xyz_quat=tuple(float(v) for v in true_camera_pose))
         self.time_step_s = float(time_step_s)
         self.physics = physics
         self.drop = drop
@@ -106,7 +118,7 @@ class SimCell:
     # --- world -------------------------------------------------------------------------------
     def _write_urdf(self) -> pathlib.Path:
         text = ur5_rg2_urdf(self.config.tool_length, self.limits.position_rad, self.limits.velocity_rad_s,
-                            gripper=self._gripper_geometry)
+                            gripper=self._gripper_geometry, calibration_target=self.calibration_target)
         folder = pathlib.Path(tempfile.gettempdir()) / f"vpg_sim_bridge_{os.getuid()}"
         folder.mkdir(exist_ok=True)
         path = folder / f"ur5_rg2_{hashlib.sha1(text.encode()).hexdigest()[:12]}.urdf"
@@ -362,9 +374,9 @@ class SimCell:
 
     @property
     def renderer(self) -> MirrorRenderer:
-        """The camera's visual-only world (created on first use)."""
+        """The camera's visual-only world (created on first use), seen from ``self.camera`` (the true pose)."""
         if self._renderer is None:
-            self._renderer = MirrorRenderer(self.config.camera, self.render_settings)
+            self._renderer = MirrorRenderer(self.camera, self.render_settings)
         return self._renderer
 
     def render_camera(self) -> tuple[np.ndarray, np.ndarray]:

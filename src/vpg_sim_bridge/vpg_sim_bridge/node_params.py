@@ -38,7 +38,13 @@ NODE_DEFAULTS = {
     "default_num_objects": 10,
     "seed": 0,
     "test_case": "",
+    # Draw vpg_perception.calibration_target.CheckerboardTarget() on the tool (for `vpg calibrate`).
+    "calibration_target": False,
 }
+# Where the simulated camera really is (x y z qx qy qz qw, base_link), when it should differ from the
+# "/**" camera_pose that perception uses (to test a calibration); unset = camera_pose. A double
+# array with no default: declared by type, so the node runs without it.
+TRUE_CAMERA_POSE = "true_camera_pose"
 
 
 def shared_defaults() -> dict:

@@ -13,6 +13,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from vpg_perception.calibration_target import CheckerboardTarget
+
 UR5_JOINT_NAMES = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
                    "wrist_1_joint", "wrist_2_joint", "wrist_3_joint")
 
@@ -83,8 +85,10 @@ def ur5_rg2_urdf(tool_length_m: float = 0.215,
                  position_limits_rad: tuple[float, ...] = (2 * math.pi,) * 2 + (math.pi,) + (2 * math.pi,) * 3,
                  velocity_limit_rad_s: float = math.pi,
                  dh: DHParameters = DHParameters(),
-                 gripper: GripperGeometry = GripperGeometry()) -> str:
-    """URDF text of the arm with the gripper on tool0 and a ``tcp`` link at the fingertip centre."""
+                 gripper: GripperGeometry = GripperGeometry(),
+                 calibration_target: CheckerboardTarget | None = None) -> str:
+    """URDF text of the arm with the gripper on tool0 and a ``tcp`` link at the fingertip centre;
+    with ``calibration_target``, that checkerboard too (visual only) on a ``calibration_target`` link."""
     if len(position_limits_rad) != 6:
         raise ValueError(f"need 6 joint position limits, got {len(position_limits_rad)}")
     parts = ['<?xml version="1.0"?>', '<robot name="ur5_rg2">',
@@ -121,6 +125,8 @@ def ur5_rg2_urdf(tool_length_m: float = 0.215,
     parts.append(f'<joint name="tool0_joint" type="fixed"><parent link="{parent}"/><child link="tool0"/>'
                  f'<origin xyz="{_fmt(*xyz)}" rpy="{roll:.9g} 0 0"/></joint>')
     parts.extend(_gripper_parts(tool_length_m, gripper))
+    if calibration_target is not None:
+        parts.extend(_calibration_target_parts(calibration_target))
     parts.append("</robot>")
     return "\n".join(parts)
 
@@ -155,3 +161,28 @@ def _gripper_parts(tool_length_m: float, g: GripperGeometry) -> list[str]:
     parts.append(f'<joint name="tcp_joint" type="fixed"><parent link="tool0"/><child link="tcp"/>'
                  f'<origin xyz="0 0 {tool_length_m:.6g}" rpy="0 0 0"/></joint>')
     return parts
+
+
+def _visual_box(centre, size, material: str, rgba: str) -> str:
+    return (f'<visual><origin xyz="{_fmt(*centre)}" rpy="0 0 0"/><geometry><box size="{_fmt(*size)}"/></geometry>'
+            f'<material name="{material}"><color rgba="{rgba}"/></material></visual>')
+
+
+def _calibration_target_parts(target: CheckerboardTarget, thickness_m: float = 0.002) -> list[str]:
+    """The board as black boxes on a white plate one square wider all round (the quiet zone
+    OpenCV's detector needs), visual only so it never touches anything. Its camera-facing
+    surface (tool0 -z side) is at ``offset_tool0_m``; the black tops lie there, the white 0.1 mm
+    behind, so the two never z-fight and the centre's depth is the offset's."""
+    x0, y0, z0 = target.offset_tool0_m
+    s = target.square_m
+    shapes = [_visual_box((x0, y0, z0 + 1e-4 + thickness_m / 2),
+                          ((target.squares_x + 2) * s, (target.squares_y + 2) * s, thickness_m), "calib_white", "1 1 1 1")]
+    for i in range(target.squares_x):
+        for j in range(target.squares_y):
+            if (i + j) % 2 == 0:
+                centre = (x0 + (i - (target.squares_x - 1) / 2) * s, y0 + (j - (target.squares_y - 1) / 2) * s,
+                          z0 + thickness_m / 2)
+                shapes.append(_visual_box(centre, (s, s, thickness_m), "calib_black", "0 0 0 1"))
+    return ['<link name="calibration_target">' + _inertial(0.001) + "".join(shapes) + "</link>",
+            '<joint name="calibration_target_joint" type="fixed"><parent link="tool0"/>'
+            '<child link="calibration_target"/><origin xyz="0 0 0" rpy="0 0 0"/></joint>']

@@ -14,6 +14,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -21,12 +22,13 @@ from trajectory_msgs.msg import JointTrajectory
 
 from vpg_interfaces.msg import SceneState
 from vpg_interfaces.srv import ResetScene
+from vpg_perception.calibration_target import CheckerboardTarget
 from vpg_perception.cell_config import CellConfig
 from vpg_sim_bridge import ros_messages as conv
 from vpg_sim_bridge.camera import oblique_camera_pose
 from vpg_sim_bridge.camera_stream import CameraStream
 from vpg_sim_bridge.cell import SimCell, TrajectoryRejected
-from vpg_sim_bridge.node_params import NODE_DEFAULTS, shared_defaults
+from vpg_sim_bridge.node_params import NODE_DEFAULTS, TRUE_CAMERA_POSE, shared_defaults
 from vpg_sim_bridge.sim_runner import RunnerSettings, SimRunner
 
 RESET_TIMEOUT_S = 120.0
@@ -41,9 +43,14 @@ class SimNode(Node):
             shared["camera_pose"] = oblique_camera_pose()
         elif value["camera_view"] != "config":
             raise ValueError(f"camera_view must be 'config' or 'oblique', got {value['camera_view']!r}")
+        true_pose = self.declare_parameter(TRUE_CAMERA_POSE, Parameter.Type.DOUBLE_ARRAY).value
         self.config = CellConfig.from_parameters(shared, source="sim_node parameters")
-        self.get_logger().info(f"camera pose (x y z qx qy qz qw): {list(self.config.camera.pose_xyz_quat)}")
-        self.cell = SimCell(self.config, time_step_s=value["time_step_s"], shared_params=shared)
+        self.cell = SimCell(self.config, time_step_s=value["time_step_s"], shared_params=shared,
+                            calibration_target=CheckerboardTarget() if value["calibration_target"] else None,
+                            true_camera_pose=true_pose)
+        self.get_logger().info(f"camera pose (x y z qx qy qz qw): {list(self.cell.camera.pose_xyz_quat)}"
+                               + (" (true_camera_pose; perception's camera_pose differs)" if true_pose else "")
+                               + (", calibration target on the tool" if value["calibration_target"] else ""))
         self.joint_names = list(self.cell.limits.names)
         self.default_num_objects = int(value["default_num_objects"])
         self.cell.reset_scene(self.default_num_objects, value["test_case"] or None, value["seed"])
@@ -56,7 +63,7 @@ class SimNode(Node):
         self.finger_pub = self.create_publisher(JointState, "/onrobot/joint_states", 10)
         self.scene_pub = self.create_publisher(SceneState, "/sim/scene_state", 10)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.camera = CameraStream(self, self.config.camera, self.cell.render_settings,
+        self.camera = CameraStream(self, self.cell.camera, self.cell.render_settings,
                                    bool(value["render_without_subscribers"]))
         self.create_subscription(JointTrajectory, "/scaled_joint_trajectory_controller/joint_trajectory",
                                  self.trajectory_callback, 10)
