@@ -4,6 +4,7 @@ perception uses a (calibrated or perturbed) config."""
 import math
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 
 from conftest import CONFIG
 from vpg_perception.calibration import matrix_to_quaternion, perturb_pose
@@ -23,9 +24,10 @@ def perturbed_config(tmp_path, translation_m=0.05, rotation_deg=5.0, seed=0):
     return path
 
 
-def heightmap_iou(config_path, test_case) -> float:
-    """IoU of seen (> 1 cm) and truly occupied heightmap cells for one test case, the camera at its
-    true pose, the heightmap computed with ``config_path``'s camera_pose and depth_scale."""
+def heightmap_iou(config_path, test_case) -> tuple[float, float]:
+    """(IoU of seen (> 1 cm) and truly occupied heightmap cells, largest height error on flat tops in
+    metres) for one test case, the camera at its true pose, the heightmap computed with
+    ``config_path``'s camera_pose and depth_scale."""
     from vpg_perception.heightmap import compute_heightmap
     from vpg_sim_bridge.cell import SimCell
     from vpg_sim_bridge.ground_truth import true_heightmap
@@ -45,4 +47,7 @@ def heightmap_iou(config_path, test_case) -> float:
     finally:
         cell.close()
     seen, occupied = height > 0.01, truth > 0.01
-    return float((seen & occupied).sum() / (seen | occupied).sum())
+    # Flat tops as in test_test_cases: cells whose 5x5 neighbourhood of true heights varies < 1 mm.
+    window = sliding_window_view(np.pad(truth, 2, mode="edge"), (5, 5))
+    flat = occupied & (window.max(axis=(-1, -2)) - window.min(axis=(-1, -2)) < 0.001)
+    return float((seen & occupied).sum() / (seen | occupied).sum()), float(np.abs(height - truth)[flat].max())

@@ -25,7 +25,7 @@ def test_recovers_the_true_pose_and_the_heightmap(tmp_path, capsys):
     config = perturbed_config(tmp_path)
     before = config.read_text()
     case = upstream_test_cases()[3]
-    assert heightmap_iou(config, case) < 0.9  # the perturbed pose really spoils the heightmap
+    assert heightmap_iou(config, case)[0] < 0.9  # the perturbed pose really spoils the heightmap
 
     assert run(config, tmp_path / "out") == 0
     summary = json.loads(capsys.readouterr().out)
@@ -41,7 +41,8 @@ def test_recovers_the_true_pose_and_the_heightmap(tmp_path, capsys):
     changes = [l for l in difflib.ndiff(before.splitlines(), config.read_text().splitlines()) if l[:1] in "+-"]
     assert {c[2:].split(":")[0].strip() for c in changes} == {"camera_pose", "depth_scale"}
 
-    assert heightmap_iou(config, case) >= 0.9
+    iou, flat_error_m = heightmap_iou(config, case)
+    assert iou >= 0.9 and flat_error_m <= 0.003, (iou, flat_error_m)
 
 
 def test_dry_run_reports_but_writes_nothing(tmp_path, capsys):

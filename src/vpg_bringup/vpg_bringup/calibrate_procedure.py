@@ -13,7 +13,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from vpg_executor.motion import Arm, IKError, SafetyError
+from vpg_executor.motion import Arm, IKError, MotionError, SafetyError
 from vpg_perception.calibration import CalibrationError, CalibrationResult, OutlierSettings, calibrate
 from vpg_perception.calibration_target import (CheckerboardTarget, DetectionError, detect_target,
                                                target_from_parameters, target_point_in_base)
@@ -135,9 +135,9 @@ def collect_points(arm: Arm, grab_frame: FrameSource, settings: CalibrationSetti
     records = []
     for i, p in enumerate(points):
         arm.move_to(p, settings.tool_yaw_rad, label=f"calibration point {i}")
-        tool0 = arm.kinematics.forward_tool0(arm.backend.joint_positions())
+        q, (rgb, depth_m, k) = _still_frame(arm, grab_frame, settings.settle_s)
+        tool0 = arm.kinematics.forward_tool0(q)
         record = PointRecord(i, p.tolist(), base_point_m=target_point_in_base(tool0, settings.target).tolist())
-        rgb, depth_m, k = grab_frame(settings.settle_s)
         try:
             found = detect_target(rgb, depth_m, k, settings.target)
             record.camera_point_m = found.camera_point_m.tolist()
@@ -148,6 +148,21 @@ def collect_points(arm: Arm, grab_frame: FrameSource, settings: CalibrationSetti
         progress(record, len(points))
     arm.move_home()
     return records
+
+
+def _still_frame(arm: Arm, grab_frame: FrameSource, settle_s: float, tolerance_rad: float = 2e-4, tries: int = 5):
+    """A frame and the joints (rad) measured after it, with the arm still across the wait: a move
+    counts as done within the executor's goal tolerance (0.02 rad, a centimetre at the board), while
+    the pairing needs the joints of the very pose that the frame shows."""
+    before = arm.backend.joint_positions()
+    for _ in range(tries):
+        frame = grab_frame(settle_s)
+        after = arm.backend.joint_positions()
+        if np.abs(after - before).max() <= tolerance_rad:
+            return after, frame
+        before = after
+    raise MotionError(f"the arm did not come to rest within {tries} waits of {settle_s:.2f} s "
+                      f"(still moving by {np.abs(after - before).max():.4f} rad)")
 
 
 def solve(records: Sequence[PointRecord], settings: CalibrationSettings) -> CalibrationResult:

@@ -113,7 +113,8 @@ class SpinningNode:
         return self.node
 
     def __exit__(self, *exc) -> None:
+        # The Jazzy order (as sim_node's main): context down first, so no callback is left pending.
+        rclpy.try_shutdown()
         self.executor.shutdown()
         self.thread.join(timeout=2.0)
         self.node.destroy_node()
-        rclpy.try_shutdown()
