@@ -98,23 +98,31 @@ class CalibrationNode(Node):
 
 
 class SpinningNode:
-    """Context manager: rclpy up, the node spun by a MultiThreadedExecutor thread, all down after."""
+    """Context manager: rclpy up, the node spun by a MultiThreadedExecutor thread, all down after.
+
+    The thread spins in short slices until told to stop, so it has left the executor before the
+    node and the context go away (no wait set on a dead context, no callback left half-run)."""
 
     def __init__(self, *args, **kwargs):
         self._args, self._kwargs = args, kwargs
+        self._stop = threading.Event()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            self.executor.spin_once(timeout_sec=0.05)
 
     def __enter__(self) -> CalibrationNode:
         rclpy.init()
         self.node = CalibrationNode(*self._args, **self._kwargs)
         self.executor = MultiThreadedExecutor(num_threads=3)
         self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
         return self.node
 
     def __exit__(self, *exc) -> None:
-        # The Jazzy order (as sim_node's main): context down first, so no callback is left pending.
-        rclpy.try_shutdown()
-        self.executor.shutdown()
+        self._stop.set()
         self.thread.join(timeout=2.0)
+        self.executor.shutdown()
         self.node.destroy_node()
+        rclpy.try_shutdown()
