@@ -180,11 +180,12 @@ class HeightmapProjector:
                 and np.array_equal(np.asarray(camera_pose, dtype=np.float64), self.camera_pose)
                 and np.array_equal(workspace_limits(workspace), self.workspace))
 
-    def _crop_points(self, depth_m: np.ndarray, crop: tuple[slice, slice], crop_shape: tuple[int, int]
-                     ) -> tuple[np.ndarray, np.ndarray]:
+    def _crop_points(self, depth_m: np.ndarray, crop: tuple[slice, slice], crop_shape: tuple[int, int],
+                     need_depth: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Flat (cell index, height z or depth) of every crop pixel, float64 (meaningful where
         kept); depth instead of z where ``_depth_orders_height``.
 
+        ``need_depth`` False: only the cell indices are wanted (z is left unwritten).
         Works through the crop in bands of rows into preallocated buffers: the temporaries of a
         band stay in cache and no frame pays for fresh page faults.
         """
@@ -200,24 +201,27 @@ class HeightmapProjector:
                 band = (slice(r0 + start, r0 + stop), columns)
                 m = (stop - start) * width_c
                 band_z = z[start:stop]
-                depth = band_z if self._depth_orders_height else self._band_depth[:m].reshape(band_z.shape)
+                if need_depth:
+                    depth = band_z if self._depth_orders_height else self._band_depth[:m].reshape(band_z.shape)
+                    np.copyto(depth, depth_m[band])
+                else:
+                    # The ufuncs widen float32 to float64 exactly as copyto would, without the pass.
+                    depth = depth_m[band]
                 colf = self._band_col[:m].reshape(depth.shape)
                 rowf = self._band_row[:m].reshape(depth.shape)
                 col_int = self._band_int[:m].reshape(depth.shape)
                 band_cell = cell[start:stop]
-                np.copyto(depth, depth_m[band])
                 np.multiply(depth, _band(self._col_a, *band), out=colf)
-                colf += self._col_b
                 np.multiply(depth, _band(self._row_a, *band), out=rowf)
-                rowf += self._row_b
                 if not self._depth_orders_height:
                     np.multiply(depth, _band(self._z_a, *band), out=band_z)
                     band_z += self._z_b
-                # Kept pixels have 0 <= colf < cols - 1e-9 up to ~1e-13 rounding, so truncation
-                # is floor and stays on the grid. Pixels not kept hold garbage, masked later.
-                np.copyto(band_cell, rowf, casting="unsafe")
+                # Kept pixels have 0 <= colf + b < cols - 1e-9 up to ~1e-13 rounding, so the
+                # truncating cast of the sum (one pass: add and cast) is floor and stays on the grid.
+                # Pixels not kept hold garbage, masked later.
+                np.add(rowf, self._row_b, out=band_cell, casting="unsafe")
                 band_cell *= cols
-                np.copyto(col_int, colf, casting="unsafe")
+                np.add(colf, self._col_b, out=col_int, casting="unsafe")
                 band_cell += col_int
         return cell.reshape(-1), z.reshape(-1)
 
@@ -248,12 +252,13 @@ class HeightmapProjector:
         col_any = np.flatnonzero(keep.any(axis=0))
         crop = (slice(row_any[0], row_any[-1] + 1), slice(col_any[0], col_any[-1] + 1))
         crop_shape = (crop[0].stop - crop[0].start, crop[1].stop - crop[1].start)
-        cell, z = self._crop_points(depth_m, crop, crop_shape)
+        by_keys = self._depth_orders_height and depth_m.dtype == np.float32 and depth_m.size <= 1 << _PIXEL_BITS
+        cell, z = self._crop_points(depth_m, crop, crop_shape, need_depth=not by_keys)
         keep = np.ascontiguousarray(keep[crop]).reshape(-1)
         # Points that failed a test go to one spare cell past the grid instead of being compacted
         # out: most crop pixels pass, so this is cheaper than gathering the ones that do.
         np.putmask(cell, ~keep, n_cells)
-        if self._depth_orders_height and depth_m.dtype == np.float32 and depth_m.size <= 1 << _PIXEL_BITS:
+        if by_keys:
             return self._top_by_depth_keys(color, depth_m, crop, crop_shape, cell)
         # z holds heights, or depths where the nearest point is the highest (then min, not max).
         reduce, start = (np.minimum, np.inf) if self._depth_orders_height else (np.maximum, -np.inf)
@@ -290,18 +295,24 @@ class HeightmapProjector:
         keys = np.ascontiguousarray(depth_m[crop]).view(np.int32).astype(np.int64).reshape(-1)
         keys <<= _PIXEL_BITS
         keys |= self._reversed_pixel_index(crop, crop_shape)
-        top = np.full(n_cells + 1, np.iinfo(np.int64).max, dtype=np.int64)
+        # Unseen cells keep a key that decodes to the black pixel appended below and the largest
+        # float32 depth, whose height clips to 0: no separate "seen" mask is needed. Every kept
+        # depth is finite and below it, so it never wins a seen cell.
+        top = np.full(n_cells + 1, (_FLOAT32_MAX_BITS << _PIXEL_BITS) | (_PIXEL_MASK - height * width),
+                      dtype=np.int64)
         np.minimum.at(top, cell, keys)
         top = top[:n_cells]
-        seen = top != np.iinfo(np.int64).max
-        pixel = _PIXEL_MASK - (top & _PIXEL_MASK)
-        pixel[~seen] = height * width  # the black pixel appended below
-        depth = (top >> _PIXEL_BITS).astype(np.int32).view(np.float32)
+        pixel = np.bitwise_and(top, _PIXEL_MASK)
+        np.subtract(_PIXEL_MASK, pixel, out=pixel)
         rgb = np.append(np.ascontiguousarray(color).view(_RGB).reshape(-1), np.zeros(1, dtype=_RGB))
         color_hm = rgb[pixel].view(np.uint8).reshape(rows, cols, 3)
-        z = depth.astype(np.float64) * self._z_a[0, 0] + self._z_b
-        height_hm = np.where(seen, np.maximum(z - self.workspace[2, 0], 0.0), 0.0).astype(np.float32)
-        return color_hm, height_hm.reshape(rows, cols)
+        top >>= _PIXEL_BITS
+        z = top.astype(np.int32).view(np.float32).astype(np.float64)
+        z *= self._z_a[0, 0]
+        z += self._z_b
+        z -= self.workspace[2, 0]
+        np.maximum(z, 0.0, out=z)
+        return color_hm, z.astype(np.float32).reshape(rows, cols)
 
     def _reversed_pixel_index(self, crop: tuple[slice, slice], crop_shape: tuple[int, int]) -> np.ndarray:
         """``2**20 - 1 - (row * width + col)`` of every crop pixel, flat; cached for the last crop."""
@@ -318,6 +329,7 @@ class HeightmapProjector:
 # Pixel indices of images up to 2**20 pixels (1280 x 800) fit below the depth bits of a sort key.
 _PIXEL_BITS = 20
 _PIXEL_MASK = np.int64((1 << _PIXEL_BITS) - 1)
+_FLOAT32_MAX_BITS = np.int64(np.array(np.finfo(np.float32).max, dtype=np.float32).view(np.int32))
 
 
 def _compact(values: np.ndarray) -> np.ndarray:
