@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from vpg_perception.cell_config import load_cell_config, pose_to_matrix
-from vpg_policy.action_selection import object_mask, q_map_heat_image, select_action
+from vpg_policy.action_selection import object_mask, q_map_heat_image, select_action, top_layer_mask
 from vpg_policy.config import PolicyConfig
 from vpg_policy.networks import build_network, heightmap_tensor
 from vpg_policy.records import GRASP, PUSH
@@ -125,3 +125,28 @@ def test_heat_image_is_rgb8_of_best_rotation():
     image = q_map_heat_image(q)
     assert image.shape == (224, 224, 3) and image.dtype == np.uint8
     assert image[10, 20, 0] > 100 and image[10, 20, 2] == 0 and image[0, 0, 2] > 100 and image[0, 0, 0] == 0
+
+
+def test_grasp_top_layer_mask_sends_grasps_to_the_pile_top_and_leaves_pushes_free():
+    height = np.zeros((224, 224), np.float32)
+    height[50:60, 50:60] = 0.05  # a block on the table
+    height[52:56, 52:56] = 0.075  # a flat block lying on it
+    height[150:160, 150:160] = 0.05  # a lone block elsewhere
+    top = top_layer_mask(height, 0.015)
+    assert top[53, 53] and not top[58, 58] and not top[155, 155] and not top[0, 0]
+    assert top_layer_mask(np.zeros((4, 4)), 0.015).all()  # a clear table: everything eligible
+    maps = {p: np.full((R, 224, 224), -1.0, np.float32) for p in (PUSH, GRASP)}
+    maps[GRASP][3, 155, 155] = 0.9  # the best grasp is the lone block ...
+    maps[GRASP][5, 53, 53] = 0.4  # ... the pile top is worse
+    maps[PUSH][0, 58, 58] = 0.6  # and the best push lies outside the top layer
+    free = select_action(maps, height, WS, RES)
+    assert (free.primitive, free.row, free.col) == (GRASP, 155, 155)
+    layered = select_action(maps, height, WS, RES, primitive_masks={GRASP: top})
+    assert (layered.primitive, layered.row, layered.col, layered.rotation) == (PUSH, 58, 58, 0)
+    pushes_barred = select_action(maps, height, WS, RES, allowed=[GRASP], primitive_masks={GRASP: top})
+    assert (pushes_barred.row, pushes_barred.col, pushes_barred.rotation) == (53, 53, 5)
+    # A top layer outside the general mask leaves that mask alone rather than no cell at all.
+    elsewhere = np.zeros((224, 224), bool)
+    elsewhere[150:160, 150:160] = True
+    kept = select_action(maps, height, WS, RES, allowed=[GRASP], mask=elsewhere, primitive_masks={GRASP: top})
+    assert (kept.row, kept.col) == (155, 155)

@@ -56,6 +56,12 @@ def object_mask(height_hm: np.ndarray, height_threshold_m: float, dilation_px: i
     return out
 
 
+def top_layer_mask(height_hm: np.ndarray, layer_m: float) -> np.ndarray:
+    """Cells at most ``layer_m`` below the highest cell of ``height_hm``; HxW bool (all when flat)."""
+    heights = np.nan_to_num(height_hm)
+    return heights >= float(heights.max()) - layer_m
+
+
 def _masked_argmax(q: np.ndarray, mask: Optional[np.ndarray]) -> tuple[int, int, int, float]:
     """(rotation, row, col, value) of the largest entry of ``[R, H, W]`` ``q`` inside ``mask``."""
     if mask is not None:
@@ -67,11 +73,14 @@ def _masked_argmax(q: np.ndarray, mask: Optional[np.ndarray]) -> tuple[int, int,
 
 def select_action(q_maps: dict[int, np.ndarray], height_hm: np.ndarray, workspace, resolution_m: float,
                   allowed: Iterable[int] = (), explore_probability: float = 0.0,
-                  rng: Optional[np.random.Generator] = None, mask: Optional[np.ndarray] = None) -> ActionChoice:
+                  rng: Optional[np.random.Generator] = None, mask: Optional[np.ndarray] = None,
+                  primitive_masks: Optional[dict[int, np.ndarray]] = None) -> ActionChoice:
     """Choose a primitive on ``q_maps`` ({PUSH/GRASP: ``[R, H, W]`` float}).
 
     ``allowed``: primitives the caller permits (empty = all that have maps). ``explore_probability``:
     chance of a random primitive (0 = greedy). ``mask``: HxW bool of eligible cells, or None.
+    ``primitive_masks``: {primitive: HxW bool} narrowing ``mask`` for that primitive only (ignored
+    where the two leave no cell).
     Raises ValueError when no allowed primitive has a map.
     """
     allowed = set(allowed) or {PUSH, GRASP}
@@ -81,7 +90,13 @@ def select_action(q_maps: dict[int, np.ndarray], height_hm: np.ndarray, workspac
                          f"(this policy has {sorted(q_maps)})")
     if mask is not None and not mask.any():
         mask = None
-    best = {p: _masked_argmax(q_maps[p], mask) for p in available}
+    masks = {p: mask for p in available}
+    for p, extra in (primitive_masks or {}).items():
+        if p in masks:
+            combined = extra if mask is None else (extra & mask)
+            if combined.any():
+                masks[p] = combined
+    best = {p: _masked_argmax(q_maps[p], masks[p]) for p in available}
     explored = False
     if len(available) > 1 and explore_probability > 0.0:
         rng = rng if rng is not None else np.random.default_rng()

@@ -15,11 +15,11 @@ from typing import Iterable, Optional
 
 import numpy as np
 
-from .action_selection import object_mask, select_action
+from .action_selection import object_mask, select_action, top_layer_mask
 from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from .config import PolicyConfig
 from .networks import build_network
-from .records import ActionChoice, Transition, TrainStepResult
+from .records import GRASP, ActionChoice, Transition, TrainStepResult
 from .trainer import Trainer
 
 LOG = logging.getLogger(__name__)
@@ -107,13 +107,16 @@ class PolicyCore:
         if self.config.use_object_mask:
             dilation_px = int(round(self.config.mask_dilation_m / heightmap.resolution_m))
             mask = object_mask(heightmap.height, self.config.mask_height_m, dilation_px)
+        primitive_masks = {}
+        if self.config.grasp_top_layer_m > 0:
+            primitive_masks[GRASP] = top_layer_mask(heightmap.height, self.config.grasp_top_layer_m)
         with self.lock:
             start = time.perf_counter()
             q_maps = self.trainer.predict(heightmap.color, heightmap.height)
             inference_ms = (time.perf_counter() - start) * 1000.0
             epsilon = self.config.explore_probability(self.trainer.iteration) if explore else 0.0
             choice = select_action(q_maps, heightmap.height, heightmap.workspace, heightmap.resolution_m,
-                                   allowed, epsilon, self.rng, mask)
+                                   allowed, epsilon, self.rng, mask, primitive_masks)
         return Decision(choice, q_maps, heightmap, inference_ms)
 
     def transition_from_stamps(self, before_ns: int, after_ns: int, primitive: int, row: int, col: int,
