@@ -16,6 +16,12 @@
     table_height: -0.255
     drop_position: [0.524, -0.45, 0.0]
     tool_length: 0.215
+    # Calibration checkerboard on the tool (`vpg calibrate`): squares along tool0 x and y, square
+    # size (m), centre of its camera-facing surface in tool0 (m). Measure YOUR board and where it
+    # sits on the tool: an offset error moves the calibrated camera by the same amount.
+    calibration_squares: [5, 4]
+    calibration_square_m: 0.02
+    calibration_target_offset: [0.0, -0.085, 0.17]
     joint_names: [shoulder_pan_joint, shoulder_lift_joint, elbow_joint, wrist_1_joint, wrist_2_joint, wrist_3_joint]
     joint_position_limits: [6.283185, 6.283185, 3.141593, 6.283185, 6.283185, 6.283185]
     joint_velocity_limit: 3.141593
@@ -67,9 +73,7 @@ vpg_calibrate:
     grid_z_m: [-0.205, -0.055]
     grid_counts: [3, 3, 3]
     tool_yaw_rad: -1.5708
-    calibration_squares: [5, 4]
-    calibration_square_m: 0.02
-    calibration_target_offset: [0.0, -0.085, 0.17]
+    # The checkerboard itself is cell geometry: calibration_* in the "/**" section.
     min_detections: 12
     # A RealSense D415 at 0.5 m: about 1-2 mm of depth noise per point.
     max_rms_m: 0.005

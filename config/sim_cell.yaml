@@ -24,6 +24,12 @@
     drop_position: [-0.5, -0.45, 0.25]
     # Distance from tool0 along its z axis to the fingertip centre (RG2 tool centre point), metres.
     tool_length: 0.215
+    # Calibration checkerboard on the tool (`vpg calibrate`): squares along tool0 x and y, square
+    # size (m), centre of its camera-facing surface in tool0 (m). sim_node draws this board when
+    # started with calibration_target:=true.
+    calibration_squares: [5, 4]
+    calibration_square_m: 0.02
+    calibration_target_offset: [0.0, -0.085, 0.17]
     # UR5 joint order of /joint_states and trajectories.
     joint_names: [shoulder_pan_joint, shoulder_lift_joint, elbow_joint, wrist_1_joint, wrist_2_joint, wrist_3_joint]
     # Position limits, +- rad per joint (UR5: +-2 pi; the elbow +-pi), and the speed limit, rad/s.
@@ -52,7 +58,7 @@ sim_node:
     # Not set here, so that a plain `-p NAME:=VALUE` (a "/**" value, which a value in this section
     # would beat) still chooses them: default_num_objects (10: the start-up scene and /sim/reset with
     # num_objects 0), seed (0, of the start-up drop), test_case ("", or a test-case file to start with),
-    # calibration_target (false: true draws the checkerboard of vpg_calibrate below on the tool) and
+    # calibration_target (false: true draws the "/**" calibration_* checkerboard on the tool) and
     # true_camera_pose (unset: the camera renders from camera_pose; set, from there, while perception
     # keeps camera_pose: how `vpg calibrate` is tested).
 
@@ -130,11 +136,7 @@ vpg_calibrate:
     grid_z_m: [0.05, 0.2]
     grid_counts: [3, 3, 3]
     tool_yaw_rad: 1.5708
-    # Checkerboard: squares along tool0 x and y, square size (m), centre of its camera-facing
-    # surface in tool0 (m). These are the simulated plate's (vpg_perception.calibration_target).
-    calibration_squares: [5, 4]
-    calibration_square_m: 0.02
-    calibration_target_offset: [0.0, -0.085, 0.17]
+    # The checkerboard itself is cell geometry: calibration_* in the "/**" section.
     # Refuse (and write nothing) with fewer detections than this, or an RMS residual above max_rms_m.
     min_detections: 12
     max_rms_m: 0.002

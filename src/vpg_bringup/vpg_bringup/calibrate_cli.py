@@ -63,7 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def load_inputs(args):
     from vpg_executor.config import ExecutorConfig
-    from vpg_perception.calibration_target import CheckerboardTarget
+    from vpg_perception.calibration_target import CheckerboardTarget, target_from_parameters
     from vpg_perception.cell_config import CellConfig, find_config_dir, read_node_parameters
 
     from .calibrate_procedure import CalibrationSettings
@@ -73,10 +73,9 @@ def load_inputs(args):
     cell = CellConfig.from_parameters(shared, source=str(path))
     executor = ExecutorConfig.from_parameters(read_node_parameters(path, "executor_node"))
     section = read_node_parameters(path, "vpg_calibrate")
-    target = None
+    target = target_from_parameters(shared)
     if args.squares or args.square_m or args.target_offset:
-        from vpg_perception.calibration_target import target_from_parameters
-        default = target_from_parameters(section)
+        default = target_from_parameters(shared)
         target = CheckerboardTarget(*(args.squares or (default.squares_x, default.squares_y)),
                                     args.square_m or default.square_m,
                                     tuple(args.target_offset or default.offset_tool0_m))
@@ -126,7 +125,10 @@ def run_graph(args, shared, cell, executor, settings, progress):
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.true_camera_pose and not args.inprocess:
+        parser.error("--true-camera-pose is for --inprocess; sim_node takes true_camera_pose as a parameter")
     log = sys.stderr if args.json else sys.stdout
     try:
         path, shared, cell, executor, settings = load_inputs(args)

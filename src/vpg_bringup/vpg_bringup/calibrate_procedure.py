@@ -15,15 +15,15 @@ import numpy as np
 
 from vpg_executor.motion import Arm, IKError, MotionError, SafetyError
 from vpg_perception.calibration import CalibrationError, CalibrationResult, OutlierSettings, calibrate
-from vpg_perception.calibration_target import (CheckerboardTarget, DetectionError, detect_target,
-                                               target_from_parameters, target_point_in_base)
+from vpg_perception.calibration_target import CheckerboardTarget, DetectionError, detect_target, target_point_in_base
 
 LOG = logging.getLogger(__name__)
 
 
 @dataclasses.dataclass(frozen=True)
 class CalibrationSettings:
-    """The ``vpg_calibrate`` section of the cell config (see config/sim_cell.yaml)."""
+    """The ``vpg_calibrate`` section of the cell config (see config/sim_cell.yaml) and the target
+    (the "/**" calibration_* parameters)."""
 
     grid_x_m: tuple[float, float] = (-0.44, -0.30)
     grid_y_m: tuple[float, float] = (-0.12, 0.12)
@@ -48,7 +48,7 @@ class CalibrationSettings:
         settings = dataclasses.replace(
             base, **{k: (tuple(v) if isinstance(getattr(base, k), tuple) else type(getattr(base, k))(v))
                      for k, v in values.items() if k != "target"},
-            target=overrides.get("target") or target_from_parameters(params))
+            target=overrides.get("target") or base.target)
         settings.validate()
         return settings
 

@@ -23,6 +23,9 @@ SIM_CELL_DEFAULTS = {
     "joint_position_limits": [6.283185, 6.283185, 3.141593, 6.283185, 6.283185, 6.283185],
     "joint_velocity_limit": 3.141593,
     "home_joint_positions": [1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0],
+    "calibration_squares": [5, 4],
+    "calibration_square_m": 0.02,
+    "calibration_target_offset": [0.0, -0.085, 0.17],
 }
 
 # sim_node's own parameters (mirrored in the sim_node section of config/sim_cell.yaml).
@@ -38,7 +41,7 @@ NODE_DEFAULTS = {
     "default_num_objects": 10,
     "seed": 0,
     "test_case": "",
-    # Draw vpg_perception.calibration_target.CheckerboardTarget() on the tool (for `vpg calibrate`).
+    # Draw the "/**" calibration_* checkerboard on the tool (for `vpg calibrate`).
     "calibration_target": False,
 }
 # Where the simulated camera really is (x y z qx qy qz qw, base_link), when it should differ from the

@@ -22,7 +22,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from vpg_interfaces.msg import SceneState
 from vpg_interfaces.srv import ResetScene
-from vpg_perception.calibration_target import CheckerboardTarget
+from vpg_perception.calibration_target import target_from_parameters
 from vpg_perception.cell_config import CellConfig
 from vpg_sim_bridge import ros_messages as conv
 from vpg_sim_bridge.camera import oblique_camera_pose
@@ -46,7 +46,7 @@ class SimNode(Node):
         true_pose = self.declare_parameter(TRUE_CAMERA_POSE, Parameter.Type.DOUBLE_ARRAY).value
         self.config = CellConfig.from_parameters(shared, source="sim_node parameters")
         self.cell = SimCell(self.config, time_step_s=value["time_step_s"], shared_params=shared,
-                            calibration_target=CheckerboardTarget() if value["calibration_target"] else None,
+                            calibration_target=target_from_parameters(shared) if value["calibration_target"] else None,
                             true_camera_pose=true_pose)
         self.get_logger().info(f"camera pose (x y z qx qy qz qw): {list(self.cell.camera.pose_xyz_quat)}"
                                + (" (true_camera_pose; perception's camera_pose differs)" if true_pose else "")
