@@ -6,7 +6,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 
 from vpg_sim_bridge.ground_truth import quaternion_to_matrix, true_heightmap
 from vpg_sim_bridge.objects import MESH_NAMES, arch_convex_parts, load_block_asset
-from vpg_sim_bridge.test_cases import load_frame_fit, parse_test_case, upstream_test_cases
+from vpg_sim_bridge.test_cases import load_frame_fit, parse_test_case, shifted_arrangement, upstream_test_cases
 from sim_fixtures import cell  # noqa: F401 (fixture)
 
 CASES = upstream_test_cases()
@@ -73,3 +73,26 @@ def test_case_heightmap_matches_ground_truth(cell, index):
         assert deepest > -0.002, f"{state.name} penetrates by {-deepest * 1000:.1f} mm"
         lowest = (meshes[state.mesh].vertices @ quaternion_to_matrix(state.quaternion_xyzw).T)[:, 2].min()
         assert lowest + state.position[2] > cell.config.table_height - 0.002, state.name
+
+
+def test_seeded_rigid_shift_keeps_the_arrangement_and_varies_with_the_seed():
+    placed = parse_test_case(CASES[3])
+    def points(objects):  # each object's centre and a point 5 cm along its own x axis
+        return np.array([p for o in objects for p in (np.array(o.position), o.position + o.rotation @ [0.05, 0, 0])])
+
+    original = points(placed)
+    np.testing.assert_array_equal(points(shifted_arrangement(placed, 0)), original)
+    distances = np.linalg.norm(original[:, None] - original[None], axis=-1)
+    moves = []
+    for seed in (1, 2, 3):
+        shifted = shifted_arrangement(placed, seed)
+        moved = points(shifted)
+        np.testing.assert_array_equal(points(shifted_arrangement(placed, seed)), moved)  # same seed, same scene
+        np.testing.assert_allclose(np.linalg.norm(moved[:, None] - moved[None], axis=-1), distances, atol=1e-12)
+        np.testing.assert_allclose(moved[:, 2], original[:, 2], atol=1e-12)  # still resting where they rested
+        for obj, before in zip(shifted, placed):  # turned, not deformed
+            np.testing.assert_allclose(obj.rotation.T @ obj.rotation, before.rotation.T @ before.rotation, atol=1e-12)
+        centre_shift = np.linalg.norm(np.mean(moved[::2, :2], 0) - np.mean(original[::2, :2], 0))
+        assert 0 < centre_shift <= 0.003 * np.sqrt(2) + 1e-12
+        moves.append(np.abs(moved - original).max())
+    assert len(set(np.round(moves, 9))) == 3 and max(moves) < 0.02  # seeds differ; millimetres, not centimetres

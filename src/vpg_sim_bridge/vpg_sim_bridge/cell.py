@@ -26,7 +26,7 @@ from vpg_sim_bridge.objects import BlockAsset, load_block_asset
 from vpg_sim_bridge.renderer import MirrorObject, MirrorRenderer, VisualSnapshot
 from vpg_sim_bridge.robot_urdf import UR5_JOINT_NAMES, GripperGeometry, ur5_rg2_urdf
 from vpg_sim_bridge.scenes import DropSettings, random_drop
-from vpg_sim_bridge.test_cases import PlacedObject, parse_test_case
+from vpg_sim_bridge.test_cases import PlacedObject, parse_test_case, shifted_arrangement
 from vpg_sim_bridge.trajectory_follower import (JointLimits, JointTrajectory, TrajectoryRejected,
                                                 make_trajectory)
 
@@ -204,14 +204,16 @@ class SimCell:
 
     # --- scenes ------------------------------------------------------------------------------
     def reset_scene(self, num_objects: int = 10, test_case: str | None = None, seed: int = 0) -> int:
-        """Rebuild the cell with a random drop of ``num_objects`` (seeded) or a test-case file.
+        """Rebuild the cell with a random drop of ``num_objects`` (seeded) or a test-case file (as
+        written for seed 0; for another seed moved rigidly by a few millimetres and degrees, see
+        ``test_cases.shifted_arrangement``, so repeated test runs differ).
 
         The robot goes to its home pose with the gripper open; returns the objects in the workspace.
         """
         self._build_world()
         if test_case:
             ws = self.config.workspace
-            placed = [o for o in parse_test_case(test_case)
+            placed = [o for o in shifted_arrangement(parse_test_case(test_case), int(seed))
                       if ws.contains_xy(o.position[0], o.position[1]) and o.position[2] > ws.z_min - 0.05]
             for obj in placed:
                 self._add_object(obj)

@@ -74,6 +74,32 @@ def parse_test_case(path: str | pathlib.Path, frame_fit: dict[str, np.ndarray] |
     return objects
 
 
+def shifted_arrangement(placed: list[PlacedObject], seed: int, max_shift_m: float = 0.003,
+                        max_yaw_rad: float = np.radians(3.0)) -> list[PlacedObject]:
+    """The whole arrangement moved rigidly by a seeded offset (up to ``max_shift_m`` in x and y) and
+    turned about its centroid by up to ``max_yaw_rad``; seed 0 returns it as written.
+
+    Why: a test-case file is one exact scene, and the in-process cell is deterministic, so repeated
+    test runs of a file would be copies. A rigid move keeps every contact of the arrangement (no
+    object can end up inside another) while the heightmap cells and rotation bins fall
+    differently, as they do when a person sets the scene up again on a real table.
+    """
+    if seed == 0 or not placed:
+        return list(placed)
+    rng = np.random.default_rng(seed)
+    dx, dy = rng.uniform(-max_shift_m, max_shift_m, size=2)
+    yaw = rng.uniform(-max_yaw_rad, max_yaw_rad)
+    turn = rot_z(yaw)
+    centre = np.mean([o.position for o in placed], axis=0)
+    moved = []
+    for obj in placed:
+        offset = np.asarray(obj.position) - centre
+        x, y, _ = centre + turn @ offset + (dx, dy, 0.0)
+        moved.append(dataclasses.replace(obj, position=(float(x), float(y), float(obj.position[2])),
+                                         rotation=turn @ obj.rotation))
+    return moved
+
+
 def upstream_test_cases() -> list[pathlib.Path]:
     """The 11 upstream test-case files, sorted."""
     return sorted((objects_dir() / "test-cases").glob("test-10-obj-*.txt"))
