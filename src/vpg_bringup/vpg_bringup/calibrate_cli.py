@@ -10,12 +10,13 @@ calibration.json + calibration.png (per-point errors) are saved under --out.
 It talks to the real topics (UR driver, OnRobot driver, realsense-ros) or to sim_node started with
 calibration_target:=true; --inprocess runs the same code on an in-process PyBullet cell instead.
 Fails (exit 1, nothing written) when a grid point is unreachable, the board is seen too rarely or
-the residuals are too large. Defaults come from the config's vpg_calibrate section.
+the residuals are too large. Defaults come from the config's vpg_calibrate section (grid, limits)
+and its "/**" calibration_* parameters (the board). The table must be clear and executor_node off.
 
 examples:
   vpg calibrate --config config/real_cell.yaml --dry-run      # real cell: look first, write nothing
   vpg calibrate --config config/real_cell.yaml                # then write camera_pose and depth_scale
-  vpg launch sim -p sim_node:calibration_target:=true ...     # see docs/calibration.md for the sim
+  vpg launch sim --nodes sim_node -p sim_node:calibration_target=true ...   # sim: docs/calibration.md
   vpg calibrate --inprocess --config /tmp/perturbed.yaml --true-camera-pose -0.5 0 0.7 1 0 0 0
 """
 from __future__ import annotations
@@ -73,12 +74,10 @@ def load_inputs(args):
     cell = CellConfig.from_parameters(shared, source=str(path))
     executor = ExecutorConfig.from_parameters(read_node_parameters(path, "executor_node"))
     section = read_node_parameters(path, "vpg_calibrate")
-    target = target_from_parameters(shared)
-    if args.squares or args.square_m or args.target_offset:
-        default = target_from_parameters(shared)
-        target = CheckerboardTarget(*(args.squares or (default.squares_x, default.squares_y)),
-                                    args.square_m or default.square_m,
-                                    tuple(args.target_offset or default.offset_tool0_m))
+    configured = target_from_parameters(shared)
+    target = CheckerboardTarget(*(args.squares or (configured.squares_x, configured.squares_y)),
+                                args.square_m or configured.square_m,
+                                tuple(args.target_offset or configured.offset_tool0_m))
     settings = CalibrationSettings.from_parameters(
         section, grid_x_m=args.grid_x_m, grid_y_m=args.grid_y_m, grid_z_m=args.grid_z_m, grid_counts=args.grid_counts,
         tool_yaw_rad=args.tool_yaw_rad, settle_s=args.settle_s, min_detections=args.min_detections,
