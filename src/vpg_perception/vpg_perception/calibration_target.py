@@ -11,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 from typing import Sequence
 
-import cv2
 import numpy as np
 
 
@@ -70,6 +69,8 @@ def find_board_centre(rgb: np.ndarray, target: CheckerboardTarget) -> tuple[tupl
     """Centre pixel (u, v) of the board and its (N, 2) sub-pixel inner corners; DetectionError when
     the board is not found. The centre is the board-plane origin mapped through the homography of
     all corners, exact under perspective and the same whichever way round OpenCV orders them."""
+    import cv2  # here, so the board geometry (used by the sim's URDF) imports without OpenCV
+
     image = np.asarray(rgb)
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
         raise ValueError(f"colour image must be HxWx3 uint8, got {image.shape} {image.dtype}")
