@@ -110,6 +110,8 @@ class InProcessCell:
             color, depth = self.sim.render_camera()
             # The graph's camera publishes 16UC1 millimetres (as a RealSense does): quantise the same way.
             depth = depth_mm_to_m(depth_to_millimetres(depth))
+            if self.config.depth_scale != 1.0:  # the calibrated correction heightmap_node applies
+                depth = depth * np.float32(self.config.depth_scale)
             cam = self.config.camera
             color_hm, height_hm = compute_heightmap(color, depth, cam.intrinsics, cam.pose_matrix,
                                                     self.config.workspace, self.config.heightmap_resolution)

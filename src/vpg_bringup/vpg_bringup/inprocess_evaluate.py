@@ -33,7 +33,8 @@ def default_weights(method: str) -> pathlib.Path:
 
 
 def checkpoint_config(weights: pathlib.Path, method: str):
-    """PolicyConfig stored in ``weights`` (CPU); ValueError when it was trained for another method."""
+    """PolicyConfig stored in ``weights`` (CPU), test-time settings it lacks from config/policy.yaml;
+    ValueError when it was trained for another method."""
     from vpg_bringup.inprocess_loop import METHOD_NAMES
     from vpg_policy.checkpoint import read_checkpoint
     from vpg_policy.config import PolicyConfig
@@ -41,7 +42,12 @@ def checkpoint_config(weights: pathlib.Path, method: str):
     if stored.get("method") != METHOD_NAMES[method]:
         raise ValueError(f"{weights} holds a {stored.get('method')} policy, not {METHOD_NAMES[method]}: "
                          "pass --method to match, or other --weights")
-    return PolicyConfig.from_mapping({**stored, "device": "cpu"})
+    from vpg_bringup.evaluate_cli import TESTED_SETTINGS
+    from vpg_bringup.inprocess_loop import policy_defaults
+    # A test-time setting the checkpoint does not store comes from config/policy.yaml, as policy_node
+    # takes it from its parameter file on the graph path.
+    defaults = {k: v for k, v in policy_defaults().items() if k in TESTED_SETTINGS}
+    return PolicyConfig.from_mapping({**defaults, **stored, "device": "cpu"})
 
 
 def evaluate_inprocess(args, scenarios, progress=sys.stderr) -> tuple[dict[str, list[RunRecord]], str]:
