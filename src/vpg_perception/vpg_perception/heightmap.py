@@ -172,6 +172,9 @@ class HeightmapProjector:
         n_band = _BAND_ROWS * width
         self._band_depth, self._band_col, self._band_row = (np.empty(n_band) for _ in range(3))
         self._band_int = np.empty(n_band, dtype=np.intp)
+        self._band_bool = np.empty(n_band, dtype=bool)
+        self._band_int64 = np.empty(n_band, dtype=np.int64)
+        self._keys = np.empty(n_pixels, dtype=np.int64)
 
     def matches(self, intrinsics: Any, camera_pose: Any, workspace: Any, resolution: float,
                 image_shape: tuple[int, int]) -> bool:
@@ -180,12 +183,11 @@ class HeightmapProjector:
                 and np.array_equal(np.asarray(camera_pose, dtype=np.float64), self.camera_pose)
                 and np.array_equal(workspace_limits(workspace), self.workspace))
 
-    def _crop_points(self, depth_m: np.ndarray, crop: tuple[slice, slice], crop_shape: tuple[int, int],
-                     need_depth: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    def _crop_points(self, depth_m: np.ndarray, crop: tuple[slice, slice], crop_shape: tuple[int, int]
+                     ) -> tuple[np.ndarray, np.ndarray]:
         """Flat (cell index, height z or depth) of every crop pixel, float64 (meaningful where
         kept); depth instead of z where ``_depth_orders_height``.
 
-        ``need_depth`` False: only the cell indices are wanted (z is left unwritten).
         Works through the crop in bands of rows into preallocated buffers: the temporaries of a
         band stay in cache and no frame pays for fresh page faults.
         """
@@ -201,12 +203,8 @@ class HeightmapProjector:
                 band = (slice(r0 + start, r0 + stop), columns)
                 m = (stop - start) * width_c
                 band_z = z[start:stop]
-                if need_depth:
-                    depth = band_z if self._depth_orders_height else self._band_depth[:m].reshape(band_z.shape)
-                    np.copyto(depth, depth_m[band])
-                else:
-                    # The ufuncs widen float32 to float64 exactly as copyto would, without the pass.
-                    depth = depth_m[band]
+                depth = band_z if self._depth_orders_height else self._band_depth[:m].reshape(band_z.shape)
+                np.copyto(depth, depth_m[band])
                 colf = self._band_col[:m].reshape(depth.shape)
                 rowf = self._band_row[:m].reshape(depth.shape)
                 col_int = self._band_int[:m].reshape(depth.shape)
@@ -252,14 +250,14 @@ class HeightmapProjector:
         col_any = np.flatnonzero(keep.any(axis=0))
         crop = (slice(row_any[0], row_any[-1] + 1), slice(col_any[0], col_any[-1] + 1))
         crop_shape = (crop[0].stop - crop[0].start, crop[1].stop - crop[1].start)
-        by_keys = self._depth_orders_height and depth_m.dtype == np.float32 and depth_m.size <= 1 << _PIXEL_BITS
-        cell, z = self._crop_points(depth_m, crop, crop_shape, need_depth=not by_keys)
+        if self._depth_orders_height and depth_m.dtype == np.float32 and depth_m.size <= 1 << _PIXEL_BITS:
+            cell, keys = self._crop_keys(depth_m, keep, crop, crop_shape)
+            return self._top_by_depth_keys(color, cell, keys)
+        cell, z = self._crop_points(depth_m, crop, crop_shape)
         keep = np.ascontiguousarray(keep[crop]).reshape(-1)
         # Points that failed a test go to one spare cell past the grid instead of being compacted
         # out: most crop pixels pass, so this is cheaper than gathering the ones that do.
         np.putmask(cell, ~keep, n_cells)
-        if by_keys:
-            return self._top_by_depth_keys(color, depth_m, crop, crop_shape, cell)
         # z holds heights, or depths where the nearest point is the highest (then min, not max).
         reduce, start = (np.minimum, np.inf) if self._depth_orders_height else (np.maximum, -np.inf)
         top = np.full(n_cells + 1, start)
@@ -281,8 +279,58 @@ class HeightmapProjector:
         height_hm = np.maximum(top - self.workspace[2, 0], 0.0).astype(np.float32).reshape(rows, cols)
         return color_hm, height_hm
 
-    def _top_by_depth_keys(self, color: np.ndarray, depth_m: np.ndarray, crop: tuple[slice, slice],
-                           crop_shape: tuple[int, int], cell: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _crop_keys(self, depth_m: np.ndarray, keep: np.ndarray, crop: tuple[slice, slice],
+                   crop_shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+        """Flat (cell index, sort key) of every crop pixel for ``_top_by_depth_keys``.
+
+        The same cell arithmetic as ``_crop_points``, but each band of rows is finished (cell, key,
+        rejection) while it is in cache. A pixel not kept gets bit 62 set in its key, which puts it
+        above every real key (< 2**51) and the unseen-cell key, so it never wins; its cell index is
+        only clipped into the grid (plus the spare cell). Masked writes would cost twice as much.
+        """
+        rows_c, width_c = crop_shape
+        n = rows_c * width_c
+        cell = self._cell[:n].reshape(crop_shape)
+        keys = self._keys[:n].reshape(crop_shape)
+        pixel = self._reversed_pixel_index(crop, crop_shape).reshape(crop_shape)
+        cols = self.shape[1]
+        n_cells = self.shape[0] * cols
+        r0, columns = crop[0].start, crop[1]
+        with np.errstate(invalid="ignore", over="ignore"):
+            for start in range(0, rows_c, _BAND_ROWS):
+                stop = min(rows_c, start + _BAND_ROWS)
+                band = (slice(r0 + start, r0 + stop), columns)
+                m = (stop - start) * width_c
+                depth = depth_m[band]
+                colf = self._band_col[:m].reshape(depth.shape)
+                rowf = self._band_row[:m].reshape(depth.shape)
+                col_int = self._band_int[:m].reshape(depth.shape)
+                rejected = self._band_bool[:m].reshape(depth.shape)
+                rejected_bit = self._band_int64[:m].reshape(depth.shape)
+                band_cell, band_keys = cell[start:stop], keys[start:stop]
+                np.multiply(depth, _band(self._col_a, *band), out=colf)
+                colf += self._col_b
+                np.multiply(depth, _band(self._row_a, *band), out=rowf)
+                rowf += self._row_b
+                # Kept pixels have 0 <= colf < cols - 1e-9 up to ~1e-13 rounding, so truncation
+                # is floor and stays on the grid; the others are clipped, their keys disqualified.
+                np.copyto(band_cell, rowf, casting="unsafe")
+                band_cell *= cols
+                np.copyto(col_int, colf, casting="unsafe")
+                band_cell += col_int
+                np.clip(band_cell, 0, n_cells, out=band_cell)
+                # Unsigned, so that a negative depth's key (rejected) cannot be negative and win.
+                np.copyto(band_keys, depth.view(np.uint32))
+                band_keys <<= _PIXEL_BITS
+                band_keys |= pixel[start:stop]
+                np.logical_not(keep[band], out=rejected)
+                np.copyto(rejected_bit, rejected)
+                rejected_bit <<= _REJECTED_BIT
+                band_keys |= rejected_bit
+        return cell.reshape(-1), keys.reshape(-1)
+
+    def _top_by_depth_keys(self, color: np.ndarray, cell: np.ndarray, keys: np.ndarray
+                           ) -> tuple[np.ndarray, np.ndarray]:
         """The nearest point per cell and its pixel in one reduction (axis-aligned camera, float32 depth).
 
         A positive float32's bit pattern orders like its value, so ``bits << 20 | (2**20 - 1 - pixel)``
@@ -292,9 +340,6 @@ class HeightmapProjector:
         rows, cols = self.shape
         n_cells = rows * cols
         height, width = self.image_shape
-        keys = np.ascontiguousarray(depth_m[crop]).view(np.int32).astype(np.int64).reshape(-1)
-        keys <<= _PIXEL_BITS
-        keys |= self._reversed_pixel_index(crop, crop_shape)
         # Unseen cells keep a key that decodes to the black pixel appended below and the largest
         # float32 depth, whose height clips to 0: no separate "seen" mask is needed. Every kept
         # depth is finite and below it, so it never wins a seen cell.
@@ -304,8 +349,9 @@ class HeightmapProjector:
         top = top[:n_cells]
         pixel = np.bitwise_and(top, _PIXEL_MASK)
         np.subtract(_PIXEL_MASK, pixel, out=pixel)
-        rgb = np.append(np.ascontiguousarray(color).view(_RGB).reshape(-1), np.zeros(1, dtype=_RGB))
-        color_hm = rgb[pixel].view(np.uint8).reshape(rows, cols, 3)
+        # np.take along axis 0 moves each 3-byte pixel about twice as fast as fancy indexing of "V3".
+        rgb = np.concatenate((color.reshape(-1, 3), np.zeros((1, 3), dtype=np.uint8)))
+        color_hm = np.take(rgb, pixel, axis=0).reshape(rows, cols, 3)
         top >>= _PIXEL_BITS
         z = top.astype(np.int32).view(np.float32).astype(np.float64)
         z *= self._z_a[0, 0]
@@ -329,6 +375,8 @@ class HeightmapProjector:
 # Pixel indices of images up to 2**20 pixels (1280 x 800) fit below the depth bits of a sort key.
 _PIXEL_BITS = 20
 _PIXEL_MASK = np.int64((1 << _PIXEL_BITS) - 1)
+# Set in the key of a pixel that failed the workspace tests (above every real key).
+_REJECTED_BIT = 62
 _FLOAT32_MAX_BITS = np.int64(np.array(np.finfo(np.float32).max, dtype=np.float32).view(np.int32))
 
 
