@@ -29,7 +29,7 @@ policy_node:
     mask_dilation_m: 0.02
     # Grasp only within this height (m) of the highest cell (0 = anywhere): piles come apart from
     # the top, so a grasp does not lift what lies on the grasped object (docs/results.md).
-    grasp_top_layer_m: 0.0
+    grasp_top_layer_m: 0.02
     # Prioritised replay: transitions kept (about 250 KB each) and the power-law exponent.
     replay_capacity: 4000
     replay_power: 2.0

@@ -79,17 +79,20 @@ executor_node:
     max_tcp_height_m: 0.4
     min_tcp_height_m: 0.005
     min_link_height_m: 0.06
-    # Primitives (metres): approach/lift height, grasp 4 cm below the local top but >= table + 2 cm,
-    # push 1 cm above the local top (>= table + 1 cm) for 10 cm.
+    # Primitives (metres): approach/lift height, grasp 3 cm below the local top but >= table + 2 cm,
+    # push 1 cm above the local top (>= table + 1 cm) for 10 cm. The original's 4 cm (and a 10 cm
+    # opening) lifted a block lying under a 2.5 cm one, or a neighbour, with it in 30-object piles:
+    # one success for two objects, so the run cannot complete (docs/results.md). Training used 4 cm
+    # and 10 cm.
     approach_height_m: 0.15
-    grasp_depth_m: 0.04
+    grasp_depth_m: 0.03
     grasp_min_height_m: 0.02
     push_height_m: 0.01
     push_min_height_m: 0.01
     push_length_m: 0.1
     local_top_radius_m: 0.01
     # RG2 widths (m): open, closed, and the width above which a closed grasp holds something.
-    gripper_open_width_m: 0.1
+    gripper_open_width_m: 0.08
     gripper_closed_width_m: 0.0
     grasp_success_min_width_m: 0.008
     gripper_timeout_s: 2.0

@@ -43,7 +43,7 @@ class PolicyConfig:
     """Height above the table (m) that counts as an object for the mask."""
     mask_dilation_m: float = 0.02
     """Dilation of the object mask (m), so pushes may start just beside an object."""
-    grasp_top_layer_m: float = 0.0
+    grasp_top_layer_m: float = 0.02
     """Grasp only cells at most this far (m) below the highest cell of the heightmap (0 = anywhere).
     Piles then come apart from the top: a grasp under another object lifts both, and two objects in
     one grasp leave the table with a single success, so the run can never count as complete."""
