@@ -105,3 +105,26 @@ def test_evaluate_inprocess_refuses_a_checkpoint_of_another_method(tmp_path, cap
     path = save_checkpoint(Trainer(make_policy_config("grasping-only", 0, {"device": "cpu"})), tmp_path / "g.pt")
     assert main(["--inprocess", "--weights", str(path), "--method", "vpg", "--random", "1"]) == 2
     assert "grasping_only policy" in capsys.readouterr().err
+
+
+def _grasp_highest(cell):
+    """Reset to a seeded 3-object scene, grasp at its highest cell; what came out, exactly."""
+    cell.reset(3, "", 7)
+    hm = cell.observe()
+    row, col = np.unravel_index(int(np.argmax(hm.height)), hm.height.shape)
+    step = cell.step(CellAction(GRASP, int(row), int(col), 4, math.pi / 4))
+    poses = np.array([[*s.position, *s.quaternion_xyzw] for s in cell.sim.object_states()])
+    return step.grasp_success, step.gripper_width_m, step.after.stamp_ns, poses, step.after.height
+
+
+@pytest.mark.slow
+def test_a_restarted_clock_makes_a_run_independent_of_the_runs_before_it():
+    with InProcessCell(restart_clock=True) as used:
+        used.reset(4, "", 1)
+        assert used.step(CellAction(PUSH, 112, 112, 0, 0.0)).ok  # simulated time moves on
+        after_other_runs = _grasp_highest(used)
+    with InProcessCell(restart_clock=True) as fresh:
+        first_run = _grasp_highest(fresh)
+    assert after_other_runs[:3] == first_run[:3]
+    np.testing.assert_array_equal(after_other_runs[3], first_run[3])
+    np.testing.assert_array_equal(after_other_runs[4], first_run[4])

@@ -69,9 +69,12 @@ class InProcessCell:
     """SimCell + heightmaps + primitives + rewards; ``reset``, ``observe``, ``step``.
 
     ``time_step_s``: physics step (default: sim_node's ``time_step_s`` from config/sim_cell.yaml).
+    ``restart_clock``: every reset starts simulated time at 0 again, so a run depends only on its
+    seed, not on the runs before it in this process (testing); training keeps one clock.
     """
 
-    def __init__(self, config: CellConfig | None = None, time_step_s: float | None = None):
+    def __init__(self, config: CellConfig | None = None, time_step_s: float | None = None,
+                 restart_clock: bool = False):
         from vpg_executor.sim_motion import SimCellBackend
         from vpg_sim_bridge.cell import SimCell
 
@@ -84,6 +87,7 @@ class InProcessCell:
         self.sim = SimCell(self.config, time_step_s=time_step_s, shared_params=read_node_parameters(path))
         self.backend = SimCellBackend(self.sim, self.executor)
         self._latest: HeightmapData | None = None
+        self.restart_clock = restart_clock
 
     def close(self) -> None:
         self.sim.close()
@@ -96,7 +100,7 @@ class InProcessCell:
 
     def reset(self, num_objects: int = 10, test_case: str = "", seed: int = 0) -> int:
         """New scene (seeded random drop, or a test-case file); returns the objects in the workspace."""
-        count = self.sim.reset_scene(num_objects, test_case or None, seed)
+        count = self.sim.reset_scene(num_objects, test_case or None, seed, restart_clock=self.restart_clock)
         self._latest = None
         return count
 

@@ -64,7 +64,8 @@ def evaluate_inprocess(args, scenarios, progress=sys.stderr) -> tuple[dict[str, 
     total = len(scenarios) * args.runs
     started = time.monotonic()
     done = 0
-    with InProcessCell() as cell:
+    # Each run as if alone: `--runs 1 --seed S` repeats run S - seed of a longer evaluation exactly.
+    with InProcessCell(restart_clock=True) as cell:
         for name, num_objects, test_case in scenarios:
             for i in range(args.runs):
                 record = run_episode(cell, policy, name, num_objects, test_case, args.seed + i, explore=False,

@@ -203,13 +203,19 @@ class SimCell:
         return body
 
     # --- scenes ------------------------------------------------------------------------------
-    def reset_scene(self, num_objects: int = 10, test_case: str | None = None, seed: int = 0) -> int:
+    def reset_scene(self, num_objects: int = 10, test_case: str | None = None, seed: int = 0,
+                    restart_clock: bool = False) -> int:
         """Rebuild the cell with a random drop of ``num_objects`` (seeded) or a test-case file (as
         written for seed 0; for another seed moved rigidly by a few millimetres and degrees, see
         ``test_cases.shifted_arrangement``, so repeated test runs differ).
 
         The robot goes to its home pose with the gripper open; returns the objects in the workspace.
+        ``restart_clock``: simulated time starts again at 0, so what follows is exactly what a fresh
+        cell would do with this seed (float times late in a long run round differently, and contacts
+        amplify that); not for sim_node, whose /clock must never go back.
         """
+        if restart_clock:
+            self._steps = 0
         self._build_world()
         if test_case:
             ws = self.config.workspace
