@@ -30,6 +30,12 @@ policy_node:
     # Grasp only within this height (m) of the highest cell (0 = anywhere): piles come apart from
     # the top, so a grasp does not lift what lies on the grasped object (docs/results.md).
     grasp_top_layer_m: 0.02
+    # Skip grasps whose jaws would close on two objects the heightmap shows apart; the jaw numbers
+    # must match the executor's gripper_open_width_m and grasp_depth_m (config/sim_cell.yaml).
+    single_object_grasps: true
+    jaw_opening_m: 0.08
+    jaw_pad_width_m: 0.03
+    jaw_grasp_depth_m: 0.03
     # Prioritised replay: transitions kept (about 250 KB each) and the power-law exponent.
     replay_capacity: 4000
     replay_power: 2.0

@@ -8,7 +8,8 @@ import pytest
 import torch
 
 from vpg_perception.cell_config import load_cell_config, pose_to_matrix
-from vpg_policy.action_selection import object_mask, q_map_heat_image, select_action, top_layer_mask
+from vpg_policy.action_selection import (JawGeometry, grasp_may_take_two, object_mask, q_map_heat_image,
+                                        select_action, top_layer_mask)
 from vpg_policy.config import PolicyConfig
 from vpg_policy.networks import build_network, heightmap_tensor
 from vpg_policy.records import GRASP, PUSH
@@ -150,3 +151,29 @@ def test_grasp_top_layer_mask_sends_grasps_to_the_pile_top_and_leaves_pushes_fre
     elsewhere[150:160, 150:160] = True
     kept = select_action(maps, height, WS, RES, allowed=[GRASP], mask=elsewhere, primitive_masks={GRASP: top})
     assert (kept.row, kept.col) == (155, 155)
+
+
+def test_single_object_check_skips_grasps_that_would_squeeze_two_blocks():
+    height = np.zeros((224, 224), np.float32)
+    height[100:125, 90:102] = 0.05  # two 5 cm blocks, 24 mm wide along x, 8 mm apart
+    height[100:125, 106:118] = 0.05
+    height[30:55, 30:42] = 0.05  # a lone block
+    jaw = JawGeometry(opening_m=0.08, pad_width_m=0.03, depth_m=0.03)
+    # Jaws closing along x (angle 0) at the gap: both blocks lie inside the 8 cm opening.
+    assert grasp_may_take_two(height, 112, 104, 0.0, RES, jaw, 0.05)
+    # Closing along y at the same place: only one pad line crosses both, yet the pads' 3 cm width
+    # still reaches both blocks, so this is two as well; on one block's centre line it is one.
+    assert grasp_may_take_two(height, 112, 104, math.pi / 2, RES, jaw, 0.05)
+    assert not grasp_may_take_two(height, 112, 93, math.pi / 2, RES, jaw, 0.05)
+    assert not grasp_may_take_two(height, 42, 36, 0.0, RES, jaw, 0.05)
+    assert not grasp_may_take_two(np.zeros_like(height), 42, 36, 0.0, RES, jaw, 0.0)  # nothing to squeeze
+    maps = {GRASP: np.full((R, 224, 224), -1.0, np.float32)}
+    maps[GRASP][0, 112, 104] = 0.9  # the best grasp takes both blocks
+    maps[GRASP][4, 112, 93] = 0.5  # the next one takes one of them, along y
+    assert (select_action(maps, height, WS, RES).row, select_action(maps, height, WS, RES).col) == (112, 104)
+    checked = select_action(maps, height, WS, RES, single_object_jaw=jaw)
+    assert (checked.row, checked.col, checked.rotation, checked.q_value) == (112, 93, 4, 0.5)
+    # When every candidate would take two, the best grasp stands (the policy still acts).
+    only_bad = {GRASP: np.full((R, 224, 224), -np.inf, np.float32)}
+    only_bad[GRASP][0, 112, 104] = 0.9
+    assert (select_action(only_bad, height, WS, RES, single_object_jaw=jaw).col) == 104

@@ -7,6 +7,7 @@ at or near objects are eligible (with an empty mask the whole map is, so a clear
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Iterable, Optional
 
@@ -62,6 +63,62 @@ def top_layer_mask(height_hm: np.ndarray, layer_m: float) -> np.ndarray:
     return heights >= float(heights.max()) - layer_m
 
 
+@dataclasses.dataclass(frozen=True)
+class JawGeometry:
+    """What a top-down parallel-jaw grasp sweeps: opening, pad width across it, and how far below
+    the local top the fingertips go (the executor's gripper_open_width_m and grasp_depth_m)."""
+
+    opening_m: float = 0.08
+    pad_width_m: float = 0.03
+    depth_m: float = 0.03
+    # Parts at least this far above the fingertips count as something the pads will squeeze.
+    contact_m: float = 0.005
+
+
+def jaw_patch(height_hm: np.ndarray, row: int, col: int, angle_rad: float, resolution_m: float,
+              jaw: JawGeometry) -> np.ndarray:
+    """Heights (m) of the area between the open pads: one row per cell step along the closing
+    direction (cos a, sin a) from -opening/2 to +opening/2, one column per step across the pad
+    width; cells off the heightmap read 0."""
+    half = jaw.opening_m / 2.0
+    along = np.arange(-half, half + 1e-9, resolution_m) / resolution_m
+    across = np.arange(-jaw.pad_width_m / 2.0, jaw.pad_width_m / 2.0 + 1e-9, resolution_m) / resolution_m
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    # Columns index x and rows y, so the closing direction is (+col, +row) = (cos a, sin a).
+    cols = np.rint(col + along[:, None] * c - across[None, :] * s).astype(int)
+    rows = np.rint(row + along[:, None] * s + across[None, :] * c).astype(int)
+    inside = (rows >= 0) & (rows < height_hm.shape[0]) & (cols >= 0) & (cols < height_hm.shape[1])
+    heights = np.nan_to_num(height_hm)[np.clip(rows, 0, height_hm.shape[0] - 1), np.clip(cols, 0, height_hm.shape[1] - 1)]
+    return np.where(inside, heights, 0.0)
+
+
+def count_regions(cells: np.ndarray) -> int:
+    """Number of 4-connected regions of True in a small 2-D bool array."""
+    if not cells.any():
+        return 0
+    big = cells.size
+    labels = np.where(cells, np.arange(big).reshape(cells.shape), big)
+    while True:
+        padded = np.pad(labels, 1, constant_values=big)
+        neighbours = np.minimum.reduce([padded[:-2, 1:-1], padded[2:, 1:-1], padded[1:-1, :-2], padded[1:-1, 2:]])
+        updated = np.where(cells, np.minimum(labels, neighbours), big)
+        if np.array_equal(updated, labels):
+            return int(np.unique(labels[cells]).size)
+        labels = updated
+
+
+def grasp_may_take_two(height_hm: np.ndarray, row: int, col: int, angle_rad: float, resolution_m: float,
+                       jaw: JawGeometry, local_top_m: float) -> bool:
+    """True when the area between the open pads holds two or more separate raised parts: closing,
+    the pads would squeeze them together and lift both.
+
+    Raised means above the fingertips (``local_top_m - depth``) by ``contact_m``. Objects that touch
+    read as one part: the check only catches what the heightmap can separate.
+    """
+    patch = jaw_patch(height_hm, row, col, angle_rad, resolution_m, jaw)
+    return count_regions(patch > local_top_m - jaw.depth_m + jaw.contact_m) > 1
+
+
 def _masked_argmax(q: np.ndarray, mask: Optional[np.ndarray]) -> tuple[int, int, int, float]:
     """(rotation, row, col, value) of the largest entry of ``[R, H, W]`` ``q`` inside ``mask``."""
     if mask is not None:
@@ -71,16 +128,40 @@ def _masked_argmax(q: np.ndarray, mask: Optional[np.ndarray]) -> tuple[int, int,
     return int(r), int(i), int(j), float(q[r, i, j])
 
 
+def _single_object_grasp(q: np.ndarray, mask: Optional[np.ndarray], height_hm: np.ndarray, resolution_m: float,
+                         jaw: JawGeometry, candidates: int) -> tuple[int, int, int, float]:
+    """The best of the ``candidates`` highest grasps (inside ``mask``) that ``grasp_may_take_two``
+    clears; the best grasp of all when none does (the policy must still act)."""
+    if mask is not None:
+        q = np.where(mask[None], q, -np.inf)
+    flat = q.reshape(-1)
+    k = min(candidates, flat.size)
+    order = np.argpartition(-flat, k - 1)[:k]
+    order = order[np.argsort(-flat[order], kind="stable")]
+    radius = max(1, int(round(0.01 / resolution_m)))  # the executor's 1 cm local top
+    for index in order:
+        if not np.isfinite(flat[index]):
+            break
+        r, i, j = (int(v) for v in np.unravel_index(int(index), q.shape))
+        top = float(np.nan_to_num(height_hm[max(i - radius, 0):i + radius + 1,
+                                            max(j - radius, 0):j + radius + 1]).max())
+        if not grasp_may_take_two(height_hm, i, j, rotation_angle(r, q.shape[0]), resolution_m, jaw, top):
+            return r, i, j, float(flat[index])
+    return _masked_argmax(q, None)
+
+
 def select_action(q_maps: dict[int, np.ndarray], height_hm: np.ndarray, workspace, resolution_m: float,
                   allowed: Iterable[int] = (), explore_probability: float = 0.0,
                   rng: Optional[np.random.Generator] = None, mask: Optional[np.ndarray] = None,
-                  primitive_masks: Optional[dict[int, np.ndarray]] = None) -> ActionChoice:
+                  primitive_masks: Optional[dict[int, np.ndarray]] = None,
+                  single_object_jaw: Optional[JawGeometry] = None, grasp_candidates: int = 64) -> ActionChoice:
     """Choose a primitive on ``q_maps`` ({PUSH/GRASP: ``[R, H, W]`` float}).
 
     ``allowed``: primitives the caller permits (empty = all that have maps). ``explore_probability``:
     chance of a random primitive (0 = greedy). ``mask``: HxW bool of eligible cells, or None.
     ``primitive_masks``: {primitive: HxW bool} narrowing ``mask`` for that primitive only (ignored
-    where the two leave no cell).
+    where the two leave no cell). ``single_object_jaw``: take the best of the ``grasp_candidates``
+    best grasps whose jaws would not squeeze two separate objects (``grasp_may_take_two``).
     Raises ValueError when no allowed primitive has a map.
     """
     allowed = set(allowed) or {PUSH, GRASP}
@@ -97,6 +178,9 @@ def select_action(q_maps: dict[int, np.ndarray], height_hm: np.ndarray, workspac
             if combined.any():
                 masks[p] = combined
     best = {p: _masked_argmax(q_maps[p], masks[p]) for p in available}
+    if single_object_jaw is not None and GRASP in best:
+        best[GRASP] = _single_object_grasp(q_maps[GRASP], masks[GRASP], height_hm, resolution_m,
+                                           single_object_jaw, grasp_candidates)
     explored = False
     if len(available) > 1 and explore_probability > 0.0:
         rng = rng if rng is not None else np.random.default_rng()

@@ -47,6 +47,15 @@ class PolicyConfig:
     """Grasp only cells at most this far (m) below the highest cell of the heightmap (0 = anywhere).
     Piles then come apart from the top: a grasp under another object lifts both, and two objects in
     one grasp leave the table with a single success, so the run can never count as complete."""
+    single_object_grasps: bool = True
+    """Skip grasps whose jaws would squeeze two objects that the heightmap shows apart (a gap along
+    the closing line): the best of the 64 best grasps that pass is taken."""
+    jaw_opening_m: float = 0.08
+    """Jaw opening for that check (m): the executor's gripper_open_width_m."""
+    jaw_pad_width_m: float = 0.03
+    """Finger pad width across the closing direction (m), RG2-like."""
+    jaw_grasp_depth_m: float = 0.03
+    """How far below the local top the fingertips go (m): the executor's grasp_depth_m."""
     replay_capacity: int = 4000
     """Transitions kept for prioritised replay (oldest dropped first)."""
     replay_power: float = 2.0

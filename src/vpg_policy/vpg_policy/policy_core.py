@@ -15,7 +15,7 @@ from typing import Iterable, Optional
 
 import numpy as np
 
-from .action_selection import object_mask, select_action, top_layer_mask
+from .action_selection import JawGeometry, object_mask, select_action, top_layer_mask
 from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from .config import PolicyConfig
 from .networks import build_network
@@ -68,6 +68,14 @@ class PolicyCore:
         elif weights_path:
             load_checkpoint(self.trainer, weights_path, resume=False)
 
+    @property
+    def jaw(self) -> Optional[JawGeometry]:
+        """The jaw geometry of the single-object grasp check, None when it is off."""
+        c = self.config
+        if not c.single_object_grasps:
+            return None
+        return JawGeometry(c.jaw_opening_m, c.jaw_pad_width_m, c.jaw_grasp_depth_m)
+
     def add_heightmap(self, stamp_ns: int, color: np.ndarray, height: np.ndarray, workspace, resolution_m: float,
                       received_s: Optional[float] = None) -> None:
         """Keep a heightmap (HxWx3 uint8, HxW float32 m); raises ValueError for a wrong size."""
@@ -116,7 +124,7 @@ class PolicyCore:
             inference_ms = (time.perf_counter() - start) * 1000.0
             epsilon = self.config.explore_probability(self.trainer.iteration) if explore else 0.0
             choice = select_action(q_maps, heightmap.height, heightmap.workspace, heightmap.resolution_m,
-                                   allowed, epsilon, self.rng, mask, primitive_masks)
+                                   allowed, epsilon, self.rng, mask, primitive_masks, self.jaw)
         return Decision(choice, q_maps, heightmap, inference_ms)
 
     def transition_from_stamps(self, before_ns: int, after_ns: int, primitive: int, row: int, col: int,
