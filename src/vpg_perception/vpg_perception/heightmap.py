@@ -183,44 +183,50 @@ class HeightmapProjector:
                 and np.array_equal(np.asarray(camera_pose, dtype=np.float64), self.camera_pose)
                 and np.array_equal(workspace_limits(workspace), self.workspace))
 
+    def _bands(self, crop: tuple[slice, slice], crop_shape: tuple[int, int]):
+        """(first, last crop row, image slices, pixels) of each band of ``_BAND_ROWS`` crop rows:
+        the crop is worked through in bands so a band's temporaries stay in cache."""
+        rows_c, width_c = crop_shape
+        r0, columns = crop[0].start, crop[1]
+        for start in range(0, rows_c, _BAND_ROWS):
+            stop = min(rows_c, start + _BAND_ROWS)
+            yield start, stop, (slice(r0 + start, r0 + stop), columns), (stop - start) * width_c
+
+    def _band_cells(self, depth: np.ndarray, band: tuple[slice, slice], m: int, out: np.ndarray) -> None:
+        """Grid cell index (row * cols + col) of each band pixel at ``depth`` into ``out`` (intp).
+
+        Kept pixels have 0 <= a*d + b < cols - 1e-9 up to ~1e-13 rounding, so the truncating cast is
+        floor and stays on the grid; pixels not kept get garbage that the callers deal with.
+        """
+        colf = self._band_col[:m].reshape(depth.shape)
+        rowf = self._band_row[:m].reshape(depth.shape)
+        col_int = self._band_int[:m].reshape(depth.shape)
+        np.multiply(depth, _band(self._col_a, *band), out=colf)
+        colf += self._col_b
+        np.multiply(depth, _band(self._row_a, *band), out=rowf)
+        rowf += self._row_b
+        np.copyto(out, rowf, casting="unsafe")
+        out *= self.shape[1]
+        np.copyto(col_int, colf, casting="unsafe")
+        out += col_int
+
     def _crop_points(self, depth_m: np.ndarray, crop: tuple[slice, slice], crop_shape: tuple[int, int]
                      ) -> tuple[np.ndarray, np.ndarray]:
         """Flat (cell index, height z or depth) of every crop pixel, float64 (meaningful where
-        kept); depth instead of z where ``_depth_orders_height``.
-
-        Works through the crop in bands of rows into preallocated buffers: the temporaries of a
-        band stay in cache and no frame pays for fresh page faults.
-        """
-        rows_c, width_c = crop_shape
-        n = rows_c * width_c
+        kept); depth instead of z where ``_depth_orders_height``. Into preallocated buffers, so no
+        frame pays for fresh page faults."""
+        n = crop_shape[0] * crop_shape[1]
         cell = self._cell[:n].reshape(crop_shape)
         z = self._z[:n].reshape(crop_shape)
-        cols = self.shape[1]
-        r0, columns = crop[0].start, crop[1]
         with np.errstate(invalid="ignore", over="ignore"):
-            for start in range(0, rows_c, _BAND_ROWS):
-                stop = min(rows_c, start + _BAND_ROWS)
-                band = (slice(r0 + start, r0 + stop), columns)
-                m = (stop - start) * width_c
+            for start, stop, band, m in self._bands(crop, crop_shape):
                 band_z = z[start:stop]
                 depth = band_z if self._depth_orders_height else self._band_depth[:m].reshape(band_z.shape)
                 np.copyto(depth, depth_m[band])
-                colf = self._band_col[:m].reshape(depth.shape)
-                rowf = self._band_row[:m].reshape(depth.shape)
-                col_int = self._band_int[:m].reshape(depth.shape)
-                band_cell = cell[start:stop]
-                np.multiply(depth, _band(self._col_a, *band), out=colf)
-                np.multiply(depth, _band(self._row_a, *band), out=rowf)
+                self._band_cells(depth, band, m, cell[start:stop])
                 if not self._depth_orders_height:
                     np.multiply(depth, _band(self._z_a, *band), out=band_z)
                     band_z += self._z_b
-                # Kept pixels have 0 <= colf + b < cols - 1e-9 up to ~1e-13 rounding, so the
-                # truncating cast of the sum (one pass: add and cast) is floor and stays on the grid.
-                # Pixels not kept hold garbage, masked later.
-                np.add(rowf, self._row_b, out=band_cell, casting="unsafe")
-                band_cell *= cols
-                np.add(colf, self._col_b, out=col_int, casting="unsafe")
-                band_cell += col_int
         return cell.reshape(-1), z.reshape(-1)
 
     def project(self, color: np.ndarray, depth_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -283,46 +289,28 @@ class HeightmapProjector:
                    crop_shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
         """Flat (cell index, sort key) of every crop pixel for ``_top_by_depth_keys``.
 
-        The same cell arithmetic as ``_crop_points``, but each band of rows is finished (cell, key,
-        rejection) while it is in cache. A pixel not kept gets bit 62 set in its key, which puts it
+        Each band is finished (cell, key, rejection) while it is in cache, and float32 depth feeds
+        the float64 arithmetic directly. A pixel not kept gets bit 62 set in its key, which puts it
         above every real key (< 2**51) and the unseen-cell key, so it never wins; its cell index is
         only clipped into the grid (plus the spare cell). Masked writes would cost twice as much.
         """
-        rows_c, width_c = crop_shape
-        n = rows_c * width_c
+        n = crop_shape[0] * crop_shape[1]
         cell = self._cell[:n].reshape(crop_shape)
         keys = self._keys[:n].reshape(crop_shape)
         pixel = self._reversed_pixel_index(crop, crop_shape).reshape(crop_shape)
-        cols = self.shape[1]
-        n_cells = self.shape[0] * cols
-        r0, columns = crop[0].start, crop[1]
+        n_cells = self.shape[0] * self.shape[1]
         with np.errstate(invalid="ignore", over="ignore"):
-            for start in range(0, rows_c, _BAND_ROWS):
-                stop = min(rows_c, start + _BAND_ROWS)
-                band = (slice(r0 + start, r0 + stop), columns)
-                m = (stop - start) * width_c
+            for start, stop, band, m in self._bands(crop, crop_shape):
                 depth = depth_m[band]
-                colf = self._band_col[:m].reshape(depth.shape)
-                rowf = self._band_row[:m].reshape(depth.shape)
-                col_int = self._band_int[:m].reshape(depth.shape)
-                rejected = self._band_bool[:m].reshape(depth.shape)
-                rejected_bit = self._band_int64[:m].reshape(depth.shape)
                 band_cell, band_keys = cell[start:stop], keys[start:stop]
-                np.multiply(depth, _band(self._col_a, *band), out=colf)
-                colf += self._col_b
-                np.multiply(depth, _band(self._row_a, *band), out=rowf)
-                rowf += self._row_b
-                # Kept pixels have 0 <= colf < cols - 1e-9 up to ~1e-13 rounding, so truncation
-                # is floor and stays on the grid; the others are clipped, their keys disqualified.
-                np.copyto(band_cell, rowf, casting="unsafe")
-                band_cell *= cols
-                np.copyto(col_int, colf, casting="unsafe")
-                band_cell += col_int
+                self._band_cells(depth, band, m, band_cell)
                 np.clip(band_cell, 0, n_cells, out=band_cell)
                 # Unsigned, so that a negative depth's key (rejected) cannot be negative and win.
                 np.copyto(band_keys, depth.view(np.uint32))
                 band_keys <<= _PIXEL_BITS
                 band_keys |= pixel[start:stop]
+                rejected = self._band_bool[:m].reshape(depth.shape)
+                rejected_bit = self._band_int64[:m].reshape(depth.shape)
                 np.logical_not(keep[band], out=rejected)
                 np.copyto(rejected_bit, rejected)
                 rejected_bit <<= _REJECTED_BIT
