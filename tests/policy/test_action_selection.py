@@ -177,3 +177,16 @@ def test_single_object_check_skips_grasps_that_would_squeeze_two_blocks():
     only_bad = {GRASP: np.full((R, 224, 224), -np.inf, np.float32)}
     only_bad[GRASP][0, 112, 104] = 0.9
     assert (select_action(only_bad, height, WS, RES, single_object_jaw=jaw).col) == 104
+
+
+def test_single_object_check_moves_the_grasp_but_does_not_hand_the_choice_to_a_push():
+    height = np.zeros((224, 224), np.float32)
+    height[100:125, 90:102] = 0.05
+    height[100:125, 106:118] = 0.05
+    jaw = JawGeometry(opening_m=0.08, pad_width_m=0.03, depth_m=0.03)
+    maps = {p: np.full((R, 224, 224), -1.0, np.float32) for p in (PUSH, GRASP)}
+    maps[GRASP][0, 112, 104] = 0.9  # best grasp: both blocks
+    maps[GRASP][4, 112, 93] = 0.3  # checked grasp
+    maps[PUSH][2, 60, 60] = 0.6  # a push better than the checked grasp, worse than the best grasp
+    choice = select_action(maps, height, WS, RES, single_object_jaw=jaw)
+    assert (choice.primitive, choice.row, choice.col, choice.rotation) == (GRASP, 112, 93, 4)
