@@ -142,8 +142,12 @@ def test_grasp_top_layer_mask_sends_grasps_to_the_pile_top_and_leaves_pushes_fre
     maps[PUSH][0, 58, 58] = 0.6  # and the best push lies outside the top layer
     free = select_action(maps, height, WS, RES)
     assert (free.primitive, free.row, free.col) == (GRASP, 155, 155)
+    # Grasp beats push on the networks' best values (0.9 > 0.6); the layer only moves the grasp.
     layered = select_action(maps, height, WS, RES, primitive_masks={GRASP: top})
-    assert (layered.primitive, layered.row, layered.col, layered.rotation) == (PUSH, 58, 58, 0)
+    assert (layered.primitive, layered.row, layered.col, layered.rotation) == (GRASP, 53, 53, 5)
+    maps[PUSH][0, 58, 58] = 1.2  # a push the net rates above every grasp is taken, layer or not
+    pushed = select_action(maps, height, WS, RES, primitive_masks={GRASP: top})
+    assert (pushed.primitive, pushed.row, pushed.col) == (PUSH, 58, 58)
     pushes_barred = select_action(maps, height, WS, RES, allowed=[GRASP], primitive_masks={GRASP: top})
     assert (pushes_barred.row, pushes_barred.col, pushes_barred.rotation) == (53, 53, 5)
     # A top layer outside the general mask leaves that mask alone rather than no cell at all.

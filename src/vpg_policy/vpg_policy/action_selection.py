@@ -171,20 +171,24 @@ def select_action(q_maps: dict[int, np.ndarray], height_hm: np.ndarray, workspac
                          f"(this policy has {sorted(q_maps)})")
     if mask is not None and not mask.any():
         mask = None
-    masks = {p: mask for p in available}
-    for p, extra in (primitive_masks or {}).items():
-        if p in masks:
+    best = {p: _masked_argmax(q_maps[p], mask) for p in available}
+    # Push or grasp is decided on the networks' best values inside ``mask``; the per-primitive masks
+    # and the single-object check only move that primitive to another cell. (Measured: deciding on
+    # the narrowed, lower grasp value chose pushes the net rates badly, and a 30-object run failed
+    # on 11 pushes in a row that changed nothing.)
+    decision = {p: value for p, (_, _, _, value) in best.items()}
+    for p in best:
+        narrowed = mask
+        extra = (primitive_masks or {}).get(p)
+        if extra is not None:
             combined = extra if mask is None else (extra & mask)
             if combined.any():
-                masks[p] = combined
-    best = {p: _masked_argmax(q_maps[p], masks[p]) for p in available}
-    # Push or grasp is decided on the networks' own best values; the check below only moves the
-    # grasp to a cell that takes one object (measured: deciding on the checked, lower grasp value
-    # chose pushes the net rates badly, and a 30-object run failed on 11 pushes in a row).
-    grasp_value = best[GRASP][3] if GRASP in best else -math.inf
-    if single_object_jaw is not None and GRASP in best:
-        best[GRASP] = _single_object_grasp(q_maps[GRASP], masks[GRASP], height_hm, resolution_m,
-                                           single_object_jaw, grasp_candidates)
+                narrowed = combined
+        if p == GRASP and single_object_jaw is not None:
+            best[p] = _single_object_grasp(q_maps[p], narrowed, height_hm, resolution_m, single_object_jaw,
+                                           grasp_candidates)
+        elif narrowed is not mask:
+            best[p] = _masked_argmax(q_maps[p], narrowed)
     explored = False
     if len(available) > 1 and explore_probability > 0.0:
         rng = rng if rng is not None else np.random.default_rng()
@@ -194,7 +198,7 @@ def select_action(q_maps: dict[int, np.ndarray], height_hm: np.ndarray, workspac
     elif len(available) == 1:
         primitive = available[0]
     else:
-        primitive = PUSH if best[PUSH][3] > grasp_value else GRASP
+        primitive = PUSH if decision[PUSH] > decision[GRASP] else GRASP
     rotation, row, col, value = best[primitive]
     num_rotations = q_maps[primitive].shape[0]
     target = tool_target(row, col, rotation, num_rotations, height_hm, workspace, resolution_m)
