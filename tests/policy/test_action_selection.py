@@ -171,6 +171,11 @@ def test_single_object_check_skips_grasps_that_would_squeeze_two_blocks():
     assert not grasp_may_take_two(height, 112, 93, math.pi / 2, RES, jaw, 0.05)
     assert not grasp_may_take_two(height, 42, 36, 0.0, RES, jaw, 0.05)
     assert not grasp_may_take_two(np.zeros_like(height), 42, 36, 0.0, RES, jaw, 0.0)  # nothing to squeeze
+    # Two blocks that touch show no gap, but together they nearly fill the 8 cm opening.
+    touching = np.zeros_like(height)
+    touching[100:125, 80:118] = 0.05  # 7.6 cm along x
+    assert grasp_may_take_two(touching, 112, 99, 0.0, RES, jaw, 0.05)
+    assert not grasp_may_take_two(touching, 112, 99, math.pi / 2, RES, jaw, 0.05)  # across: 5 cm
     maps = {GRASP: np.full((R, 224, 224), -1.0, np.float32)}
     maps[GRASP][0, 112, 104] = 0.9  # the best grasp takes both blocks
     maps[GRASP][4, 112, 93] = 0.5  # the next one takes one of them, along y

@@ -73,6 +73,9 @@ class JawGeometry:
     depth_m: float = 0.03
     # Parts at least this far above the fingertips count as something the pads will squeeze.
     contact_m: float = 0.005
+    # A raised span closer than this to the full opening along the closing line is taken for two
+    # objects side by side (touching, so no gap shows) or for one too wide to take this way.
+    clearance_m: float = 0.012
 
 
 def jaw_patch(height_hm: np.ndarray, row: int, col: int, angle_rad: float, resolution_m: float,
@@ -109,14 +112,20 @@ def count_regions(cells: np.ndarray) -> int:
 
 def grasp_may_take_two(height_hm: np.ndarray, row: int, col: int, angle_rad: float, resolution_m: float,
                        jaw: JawGeometry, local_top_m: float) -> bool:
-    """True when the area between the open pads holds two or more separate raised parts: closing,
-    the pads would squeeze them together and lift both.
+    """True when the area between the open pads holds two or more separate raised parts (closing,
+    the pads would squeeze them together and lift both), or a raised span along the closing line
+    that nearly fills the opening (two touching objects side by side read as one part; no single
+    block here is that wide across its graspable side).
 
-    Raised means above the fingertips (``local_top_m - depth``) by ``contact_m``. Objects that touch
-    read as one part: the check only catches what the heightmap can separate.
+    Raised means above the fingertips (``local_top_m - depth``, never below the table) by
+    ``contact_m``.
     """
     patch = jaw_patch(height_hm, row, col, angle_rad, resolution_m, jaw)
-    return count_regions(patch > local_top_m - jaw.depth_m + jaw.contact_m) > 1
+    raised = patch > max(local_top_m - jaw.depth_m, 0.0) + jaw.contact_m
+    along = np.flatnonzero(raised.any(axis=1))
+    if along.size and (along[-1] - along[0] + 1) * resolution_m >= jaw.opening_m - jaw.clearance_m:
+        return True
+    return count_regions(raised) > 1
 
 
 def _masked_argmax(q: np.ndarray, mask: Optional[np.ndarray]) -> tuple[int, int, int, float]:
