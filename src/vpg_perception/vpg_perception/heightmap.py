@@ -172,8 +172,6 @@ class HeightmapProjector:
         n_band = _BAND_ROWS * width
         self._band_depth, self._band_col, self._band_row = (np.empty(n_band) for _ in range(3))
         self._band_int = np.empty(n_band, dtype=np.intp)
-        self._band_bool = np.empty(n_band, dtype=bool)
-        self._band_int64 = np.empty(n_band, dtype=np.int64)
         self._keys = np.empty(n_pixels, dtype=np.int64)
 
     def matches(self, intrinsics: Any, camera_pose: Any, workspace: Any, resolution: float,
@@ -289,10 +287,9 @@ class HeightmapProjector:
                    crop_shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
         """Flat (cell index, sort key) of every crop pixel for ``_top_by_depth_keys``.
 
-        Each band is finished (cell, key, rejection) while it is in cache, and float32 depth feeds
-        the float64 arithmetic directly. A pixel not kept gets bit 62 set in its key, which puts it
-        above every real key (< 2**51) and the unseen-cell key, so it never wins; its cell index is
-        only clipped into the grid (plus the spare cell). Masked writes would cost twice as much.
+        Each band is finished (cell and key) while it is in cache, and float32 depth feeds the
+        float64 arithmetic directly; the pixels not kept then go to the spare cell in one sparse
+        write (masked passes over every pixel cost more: most pixels are kept).
         """
         n = crop_shape[0] * crop_shape[1]
         cell = self._cell[:n].reshape(crop_shape)
@@ -304,18 +301,14 @@ class HeightmapProjector:
                 depth = depth_m[band]
                 band_cell, band_keys = cell[start:stop], keys[start:stop]
                 self._band_cells(depth, band, m, band_cell)
-                np.clip(band_cell, 0, n_cells, out=band_cell)
-                # Unsigned, so that a negative depth's key (rejected) cannot be negative and win.
-                np.copyto(band_keys, depth.view(np.uint32))
+                np.copyto(band_keys, depth.view(np.int32))
                 band_keys <<= _PIXEL_BITS
                 band_keys |= pixel[start:stop]
-                rejected = self._band_bool[:m].reshape(depth.shape)
-                rejected_bit = self._band_int64[:m].reshape(depth.shape)
-                np.logical_not(keep[band], out=rejected)
-                np.copyto(rejected_bit, rejected)
-                rejected_bit <<= _REJECTED_BIT
-                band_keys |= rejected_bit
-        return cell.reshape(-1), keys.reshape(-1)
+        # The few pixels not kept (dropouts, the crop's corners off the workspace) may hold any
+        # cell index, or a key of a negative depth that would win: they go to the spare cell.
+        cell = cell.reshape(-1)
+        cell[np.flatnonzero(~keep[crop])] = n_cells
+        return cell, keys.reshape(-1)
 
     def _top_by_depth_keys(self, color: np.ndarray, cell: np.ndarray, keys: np.ndarray
                            ) -> tuple[np.ndarray, np.ndarray]:
@@ -363,8 +356,6 @@ class HeightmapProjector:
 # Pixel indices of images up to 2**20 pixels (1280 x 800) fit below the depth bits of a sort key.
 _PIXEL_BITS = 20
 _PIXEL_MASK = np.int64((1 << _PIXEL_BITS) - 1)
-# Set in the key of a pixel that failed the workspace tests (above every real key).
-_REJECTED_BIT = 62
 _FLOAT32_MAX_BITS = np.int64(np.array(np.finfo(np.float32).max, dtype=np.float32).view(np.int32))
 
 
