@@ -334,10 +334,10 @@ class HeightmapProjector:
         rgb = np.concatenate((color.reshape(-1, 3), np.zeros((1, 3), dtype=np.uint8)))
         color_hm = np.take(rgb, pixel, axis=0).reshape(rows, cols, 3)
         top >>= _PIXEL_BITS
-        z = top.astype(np.int32).view(np.float32).astype(np.float64)
-        z *= self._z_a[0, 0]
-        z += self._z_b
-        z -= self.workspace[2, 0]
+        # Height above z_min of the winning depth d: d * a_z + (t_z - z_min), in float64 as the
+        # reference computes it (within 1e-16 m of its two-step sum).
+        z = np.multiply(top.astype(np.int32).view(np.float32), self._z_a[0, 0], dtype=np.float64)
+        z += self._z_b - self.workspace[2, 0]
         np.maximum(z, 0.0, out=z)
         return color_hm, z.astype(np.float32).reshape(rows, cols)
 
