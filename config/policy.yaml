@@ -36,6 +36,8 @@ policy_node:
     jaw_opening_m: 0.08
     jaw_pad_width_m: 0.03
     jaw_grasp_depth_m: 0.03
+    # Raised cells of two colours between the jaws are two objects (0 = heights only).
+    jaw_colour_tolerance: 0.03
     # Prioritised replay: transitions kept (about 250 KB each) and the power-law exponent.
     replay_capacity: 4000
     replay_power: 2.0

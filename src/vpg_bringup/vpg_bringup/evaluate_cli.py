@@ -67,7 +67,8 @@ def scenarios_of(args) -> list[tuple[str, int, str]]:
 SHIPPED_WEIGHTS = pathlib.Path("weights/vpg_default.pt")
 # Action-selection settings a checkpoint was trained with, which testing must use too.
 TESTED_SETTINGS = ("use_object_mask", "mask_height_m", "mask_dilation_m", "grasp_top_layer_m",
-                   "single_object_grasps", "jaw_opening_m", "jaw_pad_width_m", "jaw_grasp_depth_m")
+                   "single_object_grasps", "jaw_opening_m", "jaw_pad_width_m", "jaw_grasp_depth_m",
+                   "jaw_colour_tolerance")
 
 
 def shipped_weights() -> pathlib.Path:

@@ -32,6 +32,8 @@ class CellAction:
     col: int
     rotation: int
     angle_rad: float
+    # Grasps: fingertip depth below the local top (m), 0 = the executor's grasp_depth_m.
+    grasp_depth_m: float = 0.0
 
 
 @dataclasses.dataclass
@@ -141,9 +143,11 @@ class InProcessCell:
         name = primitives.GRASP if action.primitive == GRASP else primitives.PUSH
         x, y, top = self.target_of(action, before.height)
         arm = Arm(self.backend, self.config, self.executor)
-        run = primitives.grasp if name == primitives.GRASP else primitives.push
         try:
-            outcome = run(arm, x, y, top, float(action.angle_rad))
+            if name == primitives.GRASP:
+                outcome = primitives.grasp(arm, x, y, top, float(action.angle_rad), action.grasp_depth_m)
+            else:
+                outcome = primitives.push(arm, x, y, top, float(action.angle_rad))
         except _failures() as error:
             LOG.warning("%s at (%.3f, %.3f) failed: %s", name, x, y, error)
             self._recover(arm)

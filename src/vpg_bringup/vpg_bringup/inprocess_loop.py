@@ -131,7 +131,7 @@ class InProcessPolicy:
 
 def action_of(choice) -> CellAction:
     return CellAction(int(choice.primitive), int(choice.row), int(choice.col), int(choice.rotation),
-                      float(choice.angle_rad))
+                      float(choice.angle_rad), float(choice.grasp_depth_m))
 
 
 def run_episode(cell: InProcessCell, policy: InProcessPolicy, scenario: str, num_objects: int, test_case: str,

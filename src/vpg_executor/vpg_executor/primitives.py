@@ -43,12 +43,19 @@ def push_end(start_xy: Sequence[float], angle_rad: float, length_m: float, arm: 
     return np.array([x, y])
 
 
-def grasp(arm: Arm, x: float, y: float, surface_z: float, angle_rad: float) -> PrimitiveOutcome:
+def grasp_depth(requested_m: float, configured_m: float) -> float:
+    """Fingertip depth below the local top: the action's when it asks for a shallower grasp
+    (0 < requested < configured), else the configured one; never deeper than configured."""
+    return requested_m if 0.0 < requested_m < configured_m else configured_m
+
+
+def grasp(arm: Arm, x: float, y: float, surface_z: float, angle_rad: float, depth_m: float = 0.0) -> PrimitiveOutcome:
     """Top-down grasp with the jaws closing along (cos a, sin a): approach above the target,
     open, descend, close, lift, judge success by the finger width, carry a held object to the
-    drop position, release, and go home (out of the camera's view)."""
+    drop position, release, and go home (out of the camera's view). ``depth_m``: the action's
+    fingertip depth (``grasp_depth``; 0 = the config's)."""
     cfg, cell = arm.config, arm.cell
-    z = grasp_height(surface_z, cell.table_height, cfg.grasp_depth_m, cfg.grasp_min_height_m)
+    z = grasp_height(surface_z, cell.table_height, grasp_depth(depth_m, cfg.grasp_depth_m), cfg.grasp_min_height_m)
     above = np.array([x, y, max(surface_z, z) + cfg.approach_height_m])
     target = np.array([x, y, z])
     outcome = PrimitiveOutcome(GRASP, tcp_targets=[above, target])

@@ -105,8 +105,10 @@ class StepRunner:
         x, y, top = self.target_of(action, before.height)
         arm = Arm(self.backend, self.cell, self.config, on_phase=on_phase, should_stop=should_stop)
         try:
-            run = primitives.grasp if name == primitives.GRASP else primitives.push
-            outcome = run(arm, x, y, top, float(action.angle))
+            if name == primitives.GRASP:
+                outcome = primitives.grasp(arm, x, y, top, float(action.angle), float(action.grasp_depth))
+            else:
+                outcome = primitives.push(arm, x, y, top, float(action.angle))
         except Cancelled as error:
             return StepOutcome(False, str(error), cancelled=True)
         except FAILURES as error:

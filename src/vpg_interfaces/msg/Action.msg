@@ -15,6 +15,10 @@ float64 angle
 # Tool target in base_link, metres: the grasp centre, or the push start point,
 # with orientation = top-down tool rotated by angle about z.
 geometry_msgs/PoseStamped pose
+# Grasps only: how far below the local top (metres) the fingertips go; 0 = the executor's
+# grasp_depth_m. The policy sets a shallower depth to clear another object below the grasped one;
+# the executor never goes deeper than its own grasp_depth_m.
+float64 grasp_depth
 # Predicted Q value at the chosen cell and rotation.
 float64 q_value
 # True when the action came from exploration rather than the greedy argmax.

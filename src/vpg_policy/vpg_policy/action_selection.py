@@ -76,13 +76,24 @@ class JawGeometry:
     # A raised span closer than this to the full opening along the closing line is taken for two
     # objects side by side (touching, so no gap shows) or for one too wide to take this way.
     clearance_m: float = 0.012
+    # Raised cells of two chromaticities further apart than this (max over r, g, b of
+    # channel / sum; 0 = no colour test) are two objects even where the heights show no gap: each
+    # block is one flat colour, and the palette's closest pair differs by about 0.05.
+    colour_tolerance: float = 0.03
+    # Cells of a colour needed before it counts (mixed edge cells are not an object).
+    colour_min_cells: int = 4
+    # How far each finger reaches outside the opening (the pad's thickness, RG2-like and the sim's):
+    # anything there above the fingertips stops the descent.
+    finger_m: float = 0.012
+    # A grasp kept shallow to clear a differently coloured object below must still close on at
+    # least this much of the grasped one.
+    min_depth_m: float = 0.012
 
 
-def jaw_patch(height_hm: np.ndarray, row: int, col: int, angle_rad: float, resolution_m: float,
-              jaw: JawGeometry) -> np.ndarray:
-    """Heights (m) of the area between the open pads: one row per cell step along the closing
-    direction (cos a, sin a) from -opening/2 to +opening/2, one column per step across the pad
-    width; cells off the heightmap read 0."""
+def _jaw_cells(shape: tuple[int, int], row: int, col: int, angle_rad: float, resolution_m: float,
+               jaw: JawGeometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rows, cols, inside) of the cells between the open pads, as ``jaw_patch`` lays them out;
+    rows and cols are clipped onto the grid, ``inside`` marks the ones that were on it."""
     half = jaw.opening_m / 2.0
     along = np.arange(-half, half + 1e-9, resolution_m) / resolution_m
     across = np.arange(-jaw.pad_width_m / 2.0, jaw.pad_width_m / 2.0 + 1e-9, resolution_m) / resolution_m
@@ -90,9 +101,41 @@ def jaw_patch(height_hm: np.ndarray, row: int, col: int, angle_rad: float, resol
     # Columns index x and rows y, so the closing direction is (+col, +row) = (cos a, sin a).
     cols = np.rint(col + along[:, None] * c - across[None, :] * s).astype(int)
     rows = np.rint(row + along[:, None] * s + across[None, :] * c).astype(int)
-    inside = (rows >= 0) & (rows < height_hm.shape[0]) & (cols >= 0) & (cols < height_hm.shape[1])
-    heights = np.nan_to_num(height_hm)[np.clip(rows, 0, height_hm.shape[0] - 1), np.clip(cols, 0, height_hm.shape[1] - 1)]
-    return np.where(inside, heights, 0.0)
+    inside = (rows >= 0) & (rows < shape[0]) & (cols >= 0) & (cols < shape[1])
+    return np.clip(rows, 0, shape[0] - 1), np.clip(cols, 0, shape[1] - 1), inside
+
+
+def jaw_patch(height_hm: np.ndarray, row: int, col: int, angle_rad: float, resolution_m: float,
+              jaw: JawGeometry) -> np.ndarray:
+    """Heights (m) of the area between the open pads: one row per cell step along the closing
+    direction (cos a, sin a) from -opening/2 to +opening/2, one column per step across the pad
+    width; cells off the heightmap read 0."""
+    rows, cols, inside = _jaw_cells(height_hm.shape, row, col, angle_rad, resolution_m, jaw)
+    return np.where(inside, np.nan_to_num(height_hm)[rows, cols], 0.0)
+
+
+def count_colours(rgb: np.ndarray, tolerance: float, min_cells: int) -> int:
+    """Distinct colours among ``rgb`` (N x 3 uint8 cells): groups of at least ``min_cells`` cells
+    whose chromaticity (channel / sum) is within ``tolerance`` of the group's first cell.
+
+    Chromaticity, not rgb, because a face turned from the light is darker but the same colour;
+    cells too dark to have a reliable one (shadowed edges) are left out.
+    """
+    rgb = np.asarray(rgb, dtype=np.float64).reshape(-1, 3)
+    rgb = rgb[rgb.max(axis=1) >= _DARKEST_COLOURED]
+    chroma = rgb / rgb.sum(axis=1, keepdims=True)
+    colours = 0
+    while chroma.shape[0] >= min_cells:
+        same = np.abs(chroma - chroma[0]).max(axis=1) <= tolerance
+        colours += int(np.count_nonzero(same) >= min_cells)
+        chroma = chroma[~same]
+    return colours
+
+
+# Brightest channel (0-255) below which a cell's chromaticity is too noisy to compare.
+_DARKEST_COLOURED = 60
+# Height above the fingertips (m) at which a cell of another colour is within their reach.
+_TOUCH_M = 0.002
 
 
 def count_regions(cells: np.ndarray) -> int:
@@ -111,21 +154,83 @@ def count_regions(cells: np.ndarray) -> int:
 
 
 def grasp_may_take_two(height_hm: np.ndarray, row: int, col: int, angle_rad: float, resolution_m: float,
-                       jaw: JawGeometry, local_top_m: float) -> bool:
-    """True when the area between the open pads holds two or more separate raised parts (closing,
-    the pads would squeeze them together and lift both), or a raised span along the closing line
-    that nearly fills the opening (two touching objects side by side read as one part; no single
-    block here is that wide across its graspable side).
+                       jaw: JawGeometry, local_top_m: float, color_hm: Optional[np.ndarray] = None) -> bool:
+    """True when a finger would land on something (``_fingers_blocked``), the area between the
+    open pads holds two or more separate raised parts (closing,
+    the pads would squeeze them together and lift both), a raised span along the closing line that
+    nearly fills the opening (two touching objects side by side read as one part; no single block
+    here is that wide across its graspable side), or, given ``color_hm`` (HxWx3 uint8), raised
+    cells of two colours above the fingertips (touching or stacked objects whose heights join).
 
     Raised means above the fingertips (``local_top_m - depth``, never below the table) by
     ``contact_m``.
     """
-    patch = jaw_patch(height_hm, row, col, angle_rad, resolution_m, jaw)
+    if _fingers_blocked(height_hm, row, col, angle_rad, resolution_m, jaw, max(local_top_m - jaw.depth_m, 0.0)):
+        return True
+    rows, cols, inside = _jaw_cells(height_hm.shape, row, col, angle_rad, resolution_m, jaw)
+    patch = np.where(inside, np.nan_to_num(height_hm)[rows, cols], 0.0)
     raised = patch > max(local_top_m - jaw.depth_m, 0.0) + jaw.contact_m
     along = np.flatnonzero(raised.any(axis=1))
     if along.size and (along[-1] - along[0] + 1) * resolution_m >= jaw.opening_m - jaw.clearance_m:
         return True
-    return count_regions(raised) > 1
+    if count_regions(raised) > 1:
+        return True
+    if color_hm is None or jaw.colour_tolerance <= 0:
+        return False
+    # Another object need not stand contact_m above the fingertips to come along: pressed between
+    # a pad and the grasped one it is lifted by friction, so any cell above them counts here.
+    above = patch > max(local_top_m - jaw.depth_m, 0.0) + _TOUCH_M
+    return count_colours(color_hm[rows[above], cols[above]], jaw.colour_tolerance, jaw.colour_min_cells) > 1
+
+
+def _fingers_blocked(height_hm: np.ndarray, row: int, col: int, angle_rad: float, resolution_m: float,
+                     jaw: JawGeometry, fingertips_m: float) -> bool:
+    """True when something under a finger, just outside the opening, stands above the fingertips:
+    the descent would stop on it (the arm reports it blocked) and may knock objects away."""
+    outer = dataclasses.replace(jaw, opening_m=jaw.opening_m + 2.0 * jaw.finger_m)
+    rows, cols, inside = _jaw_cells(height_hm.shape, row, col, angle_rad, resolution_m, outer)
+    patch = np.where(inside, np.nan_to_num(height_hm)[rows, cols], 0.0)
+    reach = max(1, int(round(jaw.finger_m / resolution_m)))
+    under_fingers = np.concatenate((patch[:reach], patch[-reach:]))
+    return bool((under_fingers > fingertips_m + _TOUCH_M).any())
+
+
+def single_object_depth(height_hm: np.ndarray, row: int, col: int, angle_rad: float, resolution_m: float,
+                        jaw: JawGeometry, local_top_m: float, color_hm: Optional[np.ndarray] = None
+                        ) -> Optional[float]:
+    """How deep below ``local_top_m`` the fingertips may go to take one object here, or None.
+
+    ``jaw.depth_m`` when ``grasp_may_take_two`` clears the grasp. Otherwise, given ``color_hm``:
+    when raised cells of another colour than the local top's are what joins two objects (a block
+    lying on or leaning against another), the depth that keeps the fingertips ``contact_m`` above
+    the highest of them, if that still closes on ``min_depth_m`` of the grasped object and then
+    clears every check.
+    """
+    if not grasp_may_take_two(height_hm, row, col, angle_rad, resolution_m, jaw, local_top_m, color_hm):
+        return jaw.depth_m
+    if color_hm is None or jaw.colour_tolerance <= 0:
+        return None
+    rows, cols, inside = _jaw_cells(height_hm.shape, row, col, angle_rad, resolution_m, jaw)
+    patch = np.where(inside, np.nan_to_num(height_hm)[rows, cols], 0.0)
+    raised = patch > max(local_top_m - jaw.depth_m, 0.0) + _TOUCH_M
+    rgb = color_hm[rows, cols].astype(np.float64)
+    bright = rgb.max(axis=-1) >= _DARKEST_COLOURED
+    chroma = rgb / np.maximum(rgb.sum(axis=-1, keepdims=True), 1.0)
+    # The grasped object is the one at the local top: the highest coloured raised cell.
+    own_cells = raised & bright
+    if not own_cells.any():
+        return None
+    own = chroma[np.unravel_index(int(np.argmax(np.where(own_cells, patch, -np.inf))), patch.shape)]
+    foreign = own_cells & (np.abs(chroma - own).max(axis=-1) > jaw.colour_tolerance)
+    if np.count_nonzero(foreign) < jaw.colour_min_cells:
+        return None
+    depth = local_top_m - float(patch[foreign].max()) - jaw.contact_m
+    if depth < jaw.min_depth_m:
+        return None
+    shallow = dataclasses.replace(jaw, depth_m=depth)
+    if grasp_may_take_two(height_hm, row, col, angle_rad, resolution_m, shallow, local_top_m, color_hm):
+        return None
+    return depth
 
 
 def _masked_argmax(q: np.ndarray, mask: Optional[np.ndarray]) -> tuple[int, int, int, float]:
@@ -138,9 +243,10 @@ def _masked_argmax(q: np.ndarray, mask: Optional[np.ndarray]) -> tuple[int, int,
 
 
 def _single_object_grasp(q: np.ndarray, mask: Optional[np.ndarray], height_hm: np.ndarray, resolution_m: float,
-                         jaw: JawGeometry, candidates: int) -> tuple[int, int, int, float]:
-    """The best of the ``candidates`` highest grasps (inside ``mask``) that ``grasp_may_take_two``
-    clears; the best grasp of all when none does (the policy must still act)."""
+                         jaw: JawGeometry, candidates: int, color_hm: Optional[np.ndarray]
+                         ) -> Optional[tuple[int, int, int, float, float]]:
+    """(rotation, row, col, value, fingertip depth) of the best of the ``candidates`` highest grasps
+    (inside ``mask``) that take one object (``single_object_depth``); None when none does."""
     if mask is not None:
         q = np.where(mask[None], q, -np.inf)
     flat = q.reshape(-1)
@@ -154,23 +260,28 @@ def _single_object_grasp(q: np.ndarray, mask: Optional[np.ndarray], height_hm: n
         r, i, j = (int(v) for v in np.unravel_index(int(index), q.shape))
         top = float(np.nan_to_num(height_hm[max(i - radius, 0):i + radius + 1,
                                             max(j - radius, 0):j + radius + 1]).max())
-        if not grasp_may_take_two(height_hm, i, j, rotation_angle(r, q.shape[0]), resolution_m, jaw, top):
-            return r, i, j, float(flat[index])
-    return _masked_argmax(q, None)
+        depth = single_object_depth(height_hm, i, j, rotation_angle(r, q.shape[0]), resolution_m, jaw, top, color_hm)
+        if depth is not None:
+            return r, i, j, float(flat[index]), depth
+    return None
 
 
 def select_action(q_maps: dict[int, np.ndarray], height_hm: np.ndarray, workspace, resolution_m: float,
                   allowed: Iterable[int] = (), explore_probability: float = 0.0,
                   rng: Optional[np.random.Generator] = None, mask: Optional[np.ndarray] = None,
                   primitive_masks: Optional[dict[int, np.ndarray]] = None,
-                  single_object_jaw: Optional[JawGeometry] = None, grasp_candidates: int = 64) -> ActionChoice:
+                  single_object_jaw: Optional[JawGeometry] = None, grasp_candidates: int = 64,
+                  color_hm: Optional[np.ndarray] = None) -> ActionChoice:
     """Choose a primitive on ``q_maps`` ({PUSH/GRASP: ``[R, H, W]`` float}).
 
     ``allowed``: primitives the caller permits (empty = all that have maps). ``explore_probability``:
     chance of a random primitive (0 = greedy). ``mask``: HxW bool of eligible cells, or None.
     ``primitive_masks``: {primitive: HxW bool} narrowing ``mask`` for that primitive only (ignored
     where the two leave no cell). ``single_object_jaw``: take the best of the ``grasp_candidates``
-    best grasps whose jaws would not squeeze two separate objects (``grasp_may_take_two``).
+    best grasps that take one object (``single_object_depth``; with ``color_hm``, HxWx3 uint8,
+    colours count too, and a grasp may be made shallower to clear an object below); when none of
+    them does, the best grasp stands. The choice's ``grasp_depth_m`` is then set (0 = the
+    executor's own depth).
     Raises ValueError when no allowed primitive has a map.
     """
     allowed = set(allowed) or {PUSH, GRASP}
@@ -186,6 +297,7 @@ def select_action(q_maps: dict[int, np.ndarray], height_hm: np.ndarray, workspac
     # the narrowed, lower grasp value chose pushes the net rates badly, and a 30-object run failed
     # on 11 pushes in a row that changed nothing.)
     decision = {p: value for p, (_, _, _, value) in best.items()}
+    depth = {p: 0.0 for p in best}
     for p in best:
         narrowed = mask
         extra = (primitive_masks or {}).get(p)
@@ -194,8 +306,14 @@ def select_action(q_maps: dict[int, np.ndarray], height_hm: np.ndarray, workspac
             if combined.any():
                 narrowed = combined
         if p == GRASP and single_object_jaw is not None:
-            best[p] = _single_object_grasp(q_maps[p], narrowed, height_hm, resolution_m, single_object_jaw,
-                                           grasp_candidates)
+            single = _single_object_grasp(q_maps[p], narrowed, height_hm, resolution_m, single_object_jaw,
+                                          grasp_candidates, color_hm)
+            if single is not None:
+                best[p] = single[:4]
+                # Only a shallower grasp is asked for; otherwise the executor keeps its own depth.
+                depth[p] = single[4] if single[4] < single_object_jaw.depth_m else 0.0
+            else:
+                best[p] = _masked_argmax(q_maps[p], narrowed)
         elif narrowed is not mask:
             best[p] = _masked_argmax(q_maps[p], narrowed)
     explored = False
@@ -215,7 +333,7 @@ def select_action(q_maps: dict[int, np.ndarray], height_hm: np.ndarray, workspac
     return ActionChoice(primitive=primitive, row=row, col=col, rotation=rotation, angle_rad=target.angle_rad,
                         target=target, q_value=value, explored=explored,
                         best_push_q=whole.get(PUSH, float("nan")), best_grasp_q=whole.get(GRASP, float("nan")),
-                        used_mask=mask is not None)
+                        used_mask=mask is not None, grasp_depth_m=depth[primitive])
 
 
 def q_map_heat_image(q: np.ndarray) -> np.ndarray:

@@ -56,6 +56,9 @@ class PolicyConfig:
     """Finger pad width across the closing direction (m), RG2-like."""
     jaw_grasp_depth_m: float = 0.03
     """How far below the local top the fingertips go (m): the executor's grasp_depth_m."""
+    jaw_colour_tolerance: float = 0.03
+    """Raised cells between the jaws whose chromaticities (channel / sum) differ by more than this
+    are two objects, even where touching or stacked blocks show no gap in height (0 = heights only)."""
     replay_capacity: int = 4000
     """Transitions kept for prioritised replay (oldest dropped first)."""
     replay_power: float = 2.0

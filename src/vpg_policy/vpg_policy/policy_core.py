@@ -74,7 +74,8 @@ class PolicyCore:
         c = self.config
         if not c.single_object_grasps:
             return None
-        return JawGeometry(c.jaw_opening_m, c.jaw_pad_width_m, c.jaw_grasp_depth_m)
+        return JawGeometry(c.jaw_opening_m, c.jaw_pad_width_m, c.jaw_grasp_depth_m,
+                           colour_tolerance=c.jaw_colour_tolerance)
 
     def add_heightmap(self, stamp_ns: int, color: np.ndarray, height: np.ndarray, workspace, resolution_m: float,
                       received_s: Optional[float] = None) -> None:
@@ -124,7 +125,8 @@ class PolicyCore:
             inference_ms = (time.perf_counter() - start) * 1000.0
             epsilon = self.config.explore_probability(self.trainer.iteration) if explore else 0.0
             choice = select_action(q_maps, heightmap.height, heightmap.workspace, heightmap.resolution_m,
-                                   allowed, epsilon, self.rng, mask, primitive_masks, self.jaw)
+                                   allowed, epsilon, self.rng, mask, primitive_masks, self.jaw,
+                                   color_hm=heightmap.color)
         return Decision(choice, q_maps, heightmap, inference_ms)
 
     def transition_from_stamps(self, before_ns: int, after_ns: int, primitive: int, row: int, col: int,

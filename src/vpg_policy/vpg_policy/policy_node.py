@@ -97,6 +97,7 @@ class PolicyNode(Node):
         a = response.action
         a.primitive, a.pixel_row, a.pixel_col, a.rotation_index = c.primitive, c.row, c.col, c.rotation
         a.angle, a.q_value, a.explored = c.angle_rad, c.q_value, c.explored
+        a.grasp_depth = float(c.grasp_depth_m)
         a.heightmap_stamp.sec, a.heightmap_stamp.nanosec = divmod(hm.stamp_ns, 1_000_000_000)
         a.pose.header.frame_id, a.pose.header.stamp = "base_link", a.heightmap_stamp
         a.pose.pose.position.x, a.pose.pose.position.y, a.pose.pose.position.z = c.target.x_m, c.target.y_m, c.target.z_m

@@ -85,6 +85,8 @@ class ActionChoice:
     best_push_q: float
     best_grasp_q: float
     used_mask: bool = False
+    # Fingertip depth below the local top for a grasp (m); 0 = the executor's grasp_depth_m.
+    grasp_depth_m: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,0 +1,96 @@
+"""The single-object grasp check's colour test: touching and stacked blocks of two colours, whose
+heights join, count as two objects; a grasp over a stack is kept shallow enough to take the top
+block alone, and the executor honours that depth but never goes deeper than its own."""
+import numpy as np
+
+from vpg_executor import primitives
+from vpg_perception.cell_config import load_cell_config
+from vpg_policy.action_selection import (JawGeometry, count_colours, grasp_may_take_two, select_action,
+                                        single_object_depth)
+from vpg_policy.records import GRASP
+
+CELL = load_cell_config()
+WS, RES = CELL.workspace, CELL.heightmap_resolution
+R = 16
+BLUE, CYAN, TABLE = (78, 121, 167), (118, 183, 178), (128, 128, 128)
+JAW = JawGeometry(opening_m=0.08, pad_width_m=0.03, depth_m=0.03)
+
+
+def scene():
+    return np.zeros((224, 224), np.float32), np.full((224, 224, 3), TABLE, np.uint8)
+
+
+def test_count_colours_groups_by_chromaticity_not_brightness():
+    lit = np.array([BLUE] * 10, np.uint8)
+    shaded = (lit * 0.6).astype(np.uint8)  # a face turned from the light: same colour
+    assert count_colours(np.concatenate([lit, shaded]), 0.03, 4) == 1
+    assert count_colours(np.concatenate([lit, np.array([CYAN] * 10, np.uint8)]), 0.03, 4) == 2
+    # A few mixed cells and dark (shadowed edge) cells are not another object.
+    odd = np.array([CYAN] * 3 + [(20, 30, 10)] * 20, np.uint8)
+    assert count_colours(np.concatenate([lit, odd]), 0.03, 4) == 1
+    assert count_colours(np.zeros((0, 3), np.uint8), 0.03, 4) == 0
+
+
+def test_touching_blocks_of_two_colours_are_two_objects():
+    height, color = scene()
+    # Two 5 cm blocks, 2.4 cm wide along x each, touching: 4.8 cm, well inside the 8 cm opening,
+    # with no gap in height, so the heights alone read one object.
+    height[100:125, 90:102] = 0.05
+    height[100:125, 102:114] = 0.05
+    color[100:125, 90:102] = BLUE
+    color[100:125, 102:114] = CYAN
+    assert not grasp_may_take_two(height, 112, 102, 0.0, RES, JAW, 0.05)
+    assert grasp_may_take_two(height, 112, 102, 0.0, RES, JAW, 0.05, color)
+    # Side by side, no object below: no shallower grasp helps.
+    assert single_object_depth(height, 112, 102, 0.0, RES, JAW, 0.05, color) is None
+    # Along y on the blue one's centre line only blue lies between the pads.
+    assert single_object_depth(height, 112, 93, np.pi / 2, RES, JAW, 0.05, color) == JAW.depth_m
+    # One colour: the colour test adds nothing.
+    color[100:125, 102:114] = BLUE
+    assert not grasp_may_take_two(height, 112, 102, 0.0, RES, JAW, 0.05, color)
+
+
+def test_a_block_on_a_plank_is_grasped_above_the_plank():
+    height, color = scene()
+    height[90:135, 80:130] = 0.025  # a 2.5 cm plank, 9 x 10 cm
+    color[90:135, 80:130] = BLUE
+    height[105:120, 98:110] = 0.05  # a 2.4 x 3 cm block of 2.5 cm lying on it
+    color[105:120, 98:110] = CYAN
+    # 3 cm below the block's top the fingertips would squeeze the plank too.
+    assert grasp_may_take_two(height, 112, 104, 0.0, RES, JAW, 0.05, color)
+    depth = single_object_depth(height, 112, 104, 0.0, RES, JAW, 0.05, color)
+    assert depth is not None and abs(depth - (0.05 - 0.025 - JAW.contact_m)) < 1e-6
+    # A block too thin to close on above the plank is refused rather than taken with it.
+    height[105:120, 98:110] = 0.034
+    assert single_object_depth(height, 112, 104, 0.0, RES, JAW, 0.034, color) is None
+
+    maps = {GRASP: np.full((R, 224, 224), -1.0, np.float32)}
+    maps[GRASP][0, 112, 104] = 0.9
+    height[105:120, 98:110] = 0.05
+    choice = select_action(maps, height, WS, RES, single_object_jaw=JAW, color_hm=color)
+    assert (choice.row, choice.col) == (112, 104)
+    assert abs(choice.grasp_depth_m - depth) < 1e-6
+    # The plain check keeps the executor's own depth (0).
+    plain = select_action(maps, height, WS, RES, single_object_jaw=JAW)
+    assert plain.grasp_depth_m == 0.0
+
+
+def test_executor_takes_only_a_shallower_depth():
+    assert primitives.grasp_depth(0.02, 0.03) == 0.02
+    assert primitives.grasp_depth(0.0, 0.03) == 0.03  # not set
+    assert primitives.grasp_depth(0.05, 0.03) == 0.03  # never deeper than configured
+    assert primitives.grasp_depth(-0.01, 0.03) == 0.03
+
+
+def test_a_grasp_whose_finger_would_land_on_a_neighbour_is_skipped():
+    height, color = scene()
+    height[100:125, 95:120] = 0.05  # a 5 cm block, 5 cm along x: fits the 8 cm opening
+    color[100:125, 95:120] = BLUE
+    assert not grasp_may_take_two(height, 112, 107, 0.0, RES, JAW, 0.05, color)
+    # A neighbour 1 cm beyond the open pad, out of the opening but under the 12 mm thick finger.
+    height[100:125, 132:140] = 0.05
+    color[100:125, 132:140] = CYAN
+    assert grasp_may_take_two(height, 112, 107, 0.0, RES, JAW, 0.05, color)
+    # Lower than the fingertips it is no obstacle: they stop 3 cm below the top, at 2 cm.
+    height[100:125, 132:140] = 0.015
+    assert not grasp_may_take_two(height, 112, 107, 0.0, RES, JAW, 0.05, color)
