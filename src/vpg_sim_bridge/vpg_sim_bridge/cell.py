@@ -16,10 +16,10 @@ from typing import Sequence
 
 import numpy as np
 import pybullet
-from pybullet_utils import bullet_client
 
 from vpg_perception.calibration_target import CheckerboardTarget
 from vpg_perception.cell_config import CellConfig, find_config_dir, read_node_parameters
+from vpg_sim_bridge.bullet_connect import direct_client
 from vpg_sim_bridge.camera import RenderSettings, matrix_to_quaternion
 from vpg_sim_bridge.gripper import Gripper
 from vpg_sim_bridge.objects import BlockAsset, load_block_asset
@@ -106,7 +106,7 @@ class SimCell:
         self._gripper_geometry = GripperGeometry()
         self._urdf_path = self._write_urdf()
         self._assets: dict[str, BlockAsset] = {}
-        self._p = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+        self._p = direct_client()
         self._renderer: MirrorRenderer | None = None
         self._generation = 0
         self._objects: list[_Object] = []

@@ -12,10 +12,10 @@ import dataclasses
 
 import numpy as np
 import pybullet
-from pybullet_utils import bullet_client
 
 from vpg_perception.cell_config import CameraModel
 from vpg_sim_bridge import camera as camera_model
+from vpg_sim_bridge.bullet_connect import direct_client
 from vpg_sim_bridge.camera import RenderSettings
 
 # Largest change of any joint (rad) or object pose value (m, quaternion) for which a frame is reused.
@@ -54,7 +54,7 @@ class MirrorRenderer:
         self.settings = settings
         self._view = camera_model.view_matrix(camera)
         self._projection = camera_model.projection_matrix(camera, settings)
-        self._p = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+        self._p = direct_client()
         self._scene_id = None
         self._robot = -1
         self._bodies: list[int] = []
