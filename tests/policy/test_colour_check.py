@@ -59,7 +59,7 @@ def test_a_block_on_a_plank_is_grasped_above_the_plank():
     # 3 cm below the block's top the fingertips would squeeze the plank too.
     assert grasp_may_take_two(height, 112, 104, 0.0, RES, JAW, 0.05, color)
     depth = single_object_depth(height, 112, 104, 0.0, RES, JAW, 0.05, color)
-    assert depth is not None and abs(depth - (0.05 - 0.025 - JAW.contact_m)) < 1e-6
+    assert depth is not None and abs(depth - (0.05 - 0.025 - JAW.clear_above_m)) < 1e-6
     # A block too thin to close on above the plank is refused rather than taken with it.
     height[105:120, 98:110] = 0.034
     assert single_object_depth(height, 112, 104, 0.0, RES, JAW, 0.034, color) is None
@@ -94,3 +94,33 @@ def test_a_grasp_whose_finger_would_land_on_a_neighbour_is_skipped():
     # Lower than the fingertips it is no obstacle: they stop 3 cm below the top, at 2 cm.
     height[100:125, 132:140] = 0.015
     assert not grasp_may_take_two(height, 112, 107, 0.0, RES, JAW, 0.05, color)
+
+
+def test_the_search_widens_past_a_cluster_of_grasps_that_would_take_two():
+    height, color = scene()
+    height[100:125, 90:102] = 0.05  # two touching blocks of two colours
+    height[100:125, 102:114] = 0.05
+    color[100:125, 90:102] = BLUE
+    color[100:125, 102:114] = CYAN
+    height[30:55, 30:42] = 0.05  # a lone block, rated far lower
+    color[30:55, 30:42] = BLUE
+    maps = {GRASP: np.full((R, 224, 224), -1.0, np.float32)}
+    # 200 best values (> the first 64 candidates) all on the touching pair, along x.
+    maps[GRASP][0, 106:116, 97:107] = np.linspace(0.9, 0.5, 100, dtype=np.float32).reshape(10, 10)
+    maps[GRASP][8, 106:116, 97:107] = np.linspace(0.49, 0.3, 100, dtype=np.float32).reshape(10, 10)
+    maps[GRASP][4, 42, 36] = 0.1
+    choice = select_action(maps, height, WS, RES, single_object_jaw=JAW, color_hm=color)
+    assert (choice.row, choice.col, choice.rotation) == (42, 36, 4)
+
+
+def test_a_low_block_against_a_tall_one_of_the_same_colour_is_a_second_object():
+    height, color = scene()
+    height[100:125, 90:102] = 0.05  # 5 cm block
+    height[100:125, 102:116] = 0.025  # a 2.5 cm slab against it, same colour, no gap
+    color[100:125, 90:116] = BLUE
+    # Fingertips 3 cm below the top, at 2 cm: the slab stands 5 mm above them, and is lifted too.
+    assert grasp_may_take_two(height, 112, 100, 0.0, RES, JAW, 0.05, color)
+    # A surface that slopes (a prism's face, 4 mm per cell) is one object.
+    ramp = np.zeros_like(height)
+    ramp[100:125, 90:110] = np.linspace(0.05, 0.012, 20, dtype=np.float32)[None, :]
+    assert not grasp_may_take_two(ramp, 112, 96, 0.0, RES, JAW, 0.05, color)

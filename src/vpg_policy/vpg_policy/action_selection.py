@@ -71,8 +71,16 @@ class JawGeometry:
     opening_m: float = 0.08
     pad_width_m: float = 0.03
     depth_m: float = 0.03
-    # Parts at least this far above the fingertips count as something the pads will squeeze.
-    contact_m: float = 0.005
+    # Parts more than this above the fingertips are within the pads' reach: pressed between a pad
+    # and the grasped block, even a few millimetres come along (random-30 seed 4 lifted a 2.5 cm
+    # slab beside a 5 cm block, fingertips at 2 cm).
+    contact_m: float = 0.002
+    # Neighbouring cells this much apart in height belong to two objects (one block beside or
+    # against a taller one, no gap between them); one block's surface, even a cylinder's edge seen
+    # from above, steps less than this from cell to cell.
+    step_m: float = 0.015
+    # A grasp kept shallow over another object stops this far above it.
+    clear_above_m: float = 0.005
     # A raised span closer than this to the full opening along the closing line is taken for two
     # objects side by side (touching, so no gap shows) or for one too wide to take this way.
     clearance_m: float = 0.012
@@ -134,19 +142,26 @@ def count_colours(rgb: np.ndarray, tolerance: float, min_cells: int) -> int:
 
 # Brightest channel (0-255) below which a cell's chromaticity is too noisy to compare.
 _DARKEST_COLOURED = 60
-# Height above the fingertips (m) at which a cell of another colour is within their reach.
-_TOUCH_M = 0.002
 
 
-def count_regions(cells: np.ndarray) -> int:
-    """Number of 4-connected regions of True in a small 2-D bool array."""
+def count_regions(cells: np.ndarray, heights: Optional[np.ndarray] = None, max_step_m: float = math.inf) -> int:
+    """Number of 4-connected regions of True in a small 2-D bool array; with ``heights`` (same
+    shape, m), neighbours join only when their heights differ by less than ``max_step_m``."""
     if not cells.any():
         return 0
     big = cells.size
     labels = np.where(cells, np.arange(big).reshape(cells.shape), big)
+    # For each of the four neighbours (up, down, left, right): whether it is joined to the cell.
+    padded_cells = np.pad(cells, 1)
+    shifts = ((slice(None, -2), slice(1, -1)), (slice(2, None), slice(1, -1)),
+              (slice(1, -1), slice(None, -2)), (slice(1, -1), slice(2, None)))
+    joined = [padded_cells[s] & cells for s in shifts]
+    if heights is not None and math.isfinite(max_step_m):
+        padded_heights = np.pad(heights, 1)
+        joined = [j & (np.abs(padded_heights[s] - heights) < max_step_m) for j, s in zip(joined, shifts)]
     while True:
         padded = np.pad(labels, 1, constant_values=big)
-        neighbours = np.minimum.reduce([padded[:-2, 1:-1], padded[2:, 1:-1], padded[1:-1, :-2], padded[1:-1, 2:]])
+        neighbours = np.minimum.reduce([np.where(j, padded[s], big) for j, s in zip(joined, shifts)])
         updated = np.where(cells, np.minimum(labels, neighbours), big)
         if np.array_equal(updated, labels):
             return int(np.unique(labels[cells]).size)
@@ -156,7 +171,8 @@ def count_regions(cells: np.ndarray) -> int:
 def grasp_may_take_two(height_hm: np.ndarray, row: int, col: int, angle_rad: float, resolution_m: float,
                        jaw: JawGeometry, local_top_m: float, color_hm: Optional[np.ndarray] = None) -> bool:
     """True when a finger would land on something (``_fingers_blocked``), the area between the
-    open pads holds two or more separate raised parts (closing,
+    open pads holds two or more separate raised parts (apart, or joined only by a step of
+    ``step_m`` in height; closing,
     the pads would squeeze them together and lift both), a raised span along the closing line that
     nearly fills the opening (two touching objects side by side read as one part; no single block
     here is that wide across its graspable side), or, given ``color_hm`` (HxWx3 uint8), raised
@@ -173,14 +189,11 @@ def grasp_may_take_two(height_hm: np.ndarray, row: int, col: int, angle_rad: flo
     along = np.flatnonzero(raised.any(axis=1))
     if along.size and (along[-1] - along[0] + 1) * resolution_m >= jaw.opening_m - jaw.clearance_m:
         return True
-    if count_regions(raised) > 1:
+    if count_regions(raised, patch, jaw.step_m) > 1:
         return True
     if color_hm is None or jaw.colour_tolerance <= 0:
         return False
-    # Another object need not stand contact_m above the fingertips to come along: pressed between
-    # a pad and the grasped one it is lifted by friction, so any cell above them counts here.
-    above = patch > max(local_top_m - jaw.depth_m, 0.0) + _TOUCH_M
-    return count_colours(color_hm[rows[above], cols[above]], jaw.colour_tolerance, jaw.colour_min_cells) > 1
+    return count_colours(color_hm[rows[raised], cols[raised]], jaw.colour_tolerance, jaw.colour_min_cells) > 1
 
 
 def _fingers_blocked(height_hm: np.ndarray, row: int, col: int, angle_rad: float, resolution_m: float,
@@ -192,7 +205,7 @@ def _fingers_blocked(height_hm: np.ndarray, row: int, col: int, angle_rad: float
     patch = np.where(inside, np.nan_to_num(height_hm)[rows, cols], 0.0)
     reach = max(1, int(round(jaw.finger_m / resolution_m)))
     under_fingers = np.concatenate((patch[:reach], patch[-reach:]))
-    return bool((under_fingers > fingertips_m + _TOUCH_M).any())
+    return bool((under_fingers > fingertips_m + jaw.contact_m).any())
 
 
 def single_object_depth(height_hm: np.ndarray, row: int, col: int, angle_rad: float, resolution_m: float,
@@ -202,7 +215,7 @@ def single_object_depth(height_hm: np.ndarray, row: int, col: int, angle_rad: fl
 
     ``jaw.depth_m`` when ``grasp_may_take_two`` clears the grasp. Otherwise, given ``color_hm``:
     when raised cells of another colour than the local top's are what joins two objects (a block
-    lying on or leaning against another), the depth that keeps the fingertips ``contact_m`` above
+    lying on or leaning against another), the depth that keeps the fingertips ``clear_above_m`` above
     the highest of them, if that still closes on ``min_depth_m`` of the grasped object and then
     clears every check.
     """
@@ -212,7 +225,7 @@ def single_object_depth(height_hm: np.ndarray, row: int, col: int, angle_rad: fl
         return None
     rows, cols, inside = _jaw_cells(height_hm.shape, row, col, angle_rad, resolution_m, jaw)
     patch = np.where(inside, np.nan_to_num(height_hm)[rows, cols], 0.0)
-    raised = patch > max(local_top_m - jaw.depth_m, 0.0) + _TOUCH_M
+    raised = patch > max(local_top_m - jaw.depth_m, 0.0) + jaw.contact_m
     rgb = color_hm[rows, cols].astype(np.float64)
     bright = rgb.max(axis=-1) >= _DARKEST_COLOURED
     chroma = rgb / np.maximum(rgb.sum(axis=-1, keepdims=True), 1.0)
@@ -224,7 +237,7 @@ def single_object_depth(height_hm: np.ndarray, row: int, col: int, angle_rad: fl
     foreign = own_cells & (np.abs(chroma - own).max(axis=-1) > jaw.colour_tolerance)
     if np.count_nonzero(foreign) < jaw.colour_min_cells:
         return None
-    depth = local_top_m - float(patch[foreign].max()) - jaw.contact_m
+    depth = local_top_m - float(patch[foreign].max()) - jaw.clear_above_m
     if depth < jaw.min_depth_m:
         return None
     shallow = dataclasses.replace(jaw, depth_m=depth)
@@ -245,24 +258,35 @@ def _masked_argmax(q: np.ndarray, mask: Optional[np.ndarray]) -> tuple[int, int,
 def _single_object_grasp(q: np.ndarray, mask: Optional[np.ndarray], height_hm: np.ndarray, resolution_m: float,
                          jaw: JawGeometry, candidates: int, color_hm: Optional[np.ndarray]
                          ) -> Optional[tuple[int, int, int, float, float]]:
-    """(rotation, row, col, value, fingertip depth) of the best of the ``candidates`` highest grasps
-    (inside ``mask``) that take one object (``single_object_depth``); None when none does."""
+    """(rotation, row, col, value, fingertip depth) of the best grasp (inside ``mask``) that takes
+    one object (``single_object_depth``), searched in value order among the ``candidates`` best,
+    then 8 and 64 times as many; None when none of those does.
+
+    The best values cluster on one spot (neighbouring cells and rotations): when the spot holds two
+    objects every one of the first few dozen fails, and a wider search finds the next object.
+    """
     if mask is not None:
         q = np.where(mask[None], q, -np.inf)
     flat = q.reshape(-1)
-    k = min(candidates, flat.size)
-    order = np.argpartition(-flat, k - 1)[:k]
-    order = order[np.argsort(-flat[order], kind="stable")]
     radius = max(1, int(round(0.01 / resolution_m)))  # the executor's 1 cm local top
-    for index in order:
-        if not np.isfinite(flat[index]):
+    checked = 0
+    for stage in (candidates, candidates * 8, candidates * 64):
+        k = min(stage, flat.size)
+        order = np.argpartition(-flat, k - 1)[:k]
+        order = order[np.argsort(-flat[order], kind="stable")]
+        for index in order[checked:]:
+            if not np.isfinite(flat[index]):
+                return None
+            r, i, j = (int(v) for v in np.unravel_index(int(index), q.shape))
+            top = float(np.nan_to_num(height_hm[max(i - radius, 0):i + radius + 1,
+                                                max(j - radius, 0):j + radius + 1]).max())
+            depth = single_object_depth(height_hm, i, j, rotation_angle(r, q.shape[0]), resolution_m, jaw, top,
+                                        color_hm)
+            if depth is not None:
+                return r, i, j, float(flat[index]), depth
+        checked = k
+        if k == flat.size:
             break
-        r, i, j = (int(v) for v in np.unravel_index(int(index), q.shape))
-        top = float(np.nan_to_num(height_hm[max(i - radius, 0):i + radius + 1,
-                                            max(j - radius, 0):j + radius + 1]).max())
-        depth = single_object_depth(height_hm, i, j, rotation_angle(r, q.shape[0]), resolution_m, jaw, top, color_hm)
-        if depth is not None:
-            return r, i, j, float(flat[index]), depth
     return None
 
 
@@ -277,10 +301,10 @@ def select_action(q_maps: dict[int, np.ndarray], height_hm: np.ndarray, workspac
     ``allowed``: primitives the caller permits (empty = all that have maps). ``explore_probability``:
     chance of a random primitive (0 = greedy). ``mask``: HxW bool of eligible cells, or None.
     ``primitive_masks``: {primitive: HxW bool} narrowing ``mask`` for that primitive only (ignored
-    where the two leave no cell). ``single_object_jaw``: take the best of the ``grasp_candidates``
-    best grasps that take one object (``single_object_depth``; with ``color_hm``, HxWx3 uint8,
-    colours count too, and a grasp may be made shallower to clear an object below); when none of
-    them does, the best grasp stands. The choice's ``grasp_depth_m`` is then set (0 = the
+    where the two leave no cell). ``single_object_jaw``: take the best grasp that takes one
+    object (``single_object_depth``) among the ``grasp_candidates`` best, then 8 and 64 times as
+    many; with ``color_hm``, HxWx3 uint8, colours count too, and a grasp may be made shallower to
+    clear an object below. When none of them does, the best grasp stands. The choice's ``grasp_depth_m`` is then set (0 = the
     executor's own depth).
     Raises ValueError when no allowed primitive has a map.
     """
