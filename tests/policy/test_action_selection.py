@@ -8,8 +8,8 @@ import pytest
 import torch
 
 from vpg_perception.cell_config import load_cell_config, pose_to_matrix
-from vpg_policy.action_selection import (JawGeometry, grasp_may_take_two, object_mask, q_map_heat_image,
-                                        select_action, top_layer_mask)
+from vpg_policy.action_selection import object_mask, q_map_heat_image, select_action, top_layer_mask
+from vpg_policy.grasp_check import JawGeometry, grasp_may_take_two
 from vpg_policy.config import PolicyConfig
 from vpg_policy.networks import build_network, heightmap_tensor
 from vpg_policy.records import GRASP, PUSH

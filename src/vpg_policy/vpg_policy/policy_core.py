@@ -15,7 +15,8 @@ from typing import Iterable, Optional
 
 import numpy as np
 
-from .action_selection import JawGeometry, object_mask, select_action, top_layer_mask
+from .action_selection import object_mask, select_action, top_layer_mask
+from .grasp_check import JawGeometry
 from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from .config import PolicyConfig
 from .networks import build_network
