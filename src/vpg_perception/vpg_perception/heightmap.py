@@ -173,11 +173,6 @@ class HeightmapProjector:
         self._band_depth, self._band_col, self._band_row = (np.empty(n_band) for _ in range(3))
         self._band_int = np.empty(n_band, dtype=np.intp)
         self._keys = np.empty(n_pixels, dtype=np.int64)
-        # Per-frame arrays live here too: a fresh allocation of this size is fresh pages, and
-        # faulting them in costs as much as a pass of arithmetic.
-        self._keep = np.empty((height, width), dtype=bool)
-        self._keep_hi = np.empty((height, width), dtype=bool)
-        self._top_keys = np.empty(self.shape[0] * self.shape[1] + 1, dtype=np.int64)
 
     def matches(self, intrinsics: Any, camera_pose: Any, workspace: Any, resolution: float,
                 image_shape: tuple[int, int]) -> bool:
@@ -247,8 +242,8 @@ class HeightmapProjector:
         rows, cols = self.shape
         n_cells = rows * cols
         if depth_m.dtype == np.float32:
-            keep = np.greater_equal(depth_m, self._lo32, out=self._keep)
-            keep &= np.less(depth_m, self._hi32, out=self._keep_hi)
+            keep = depth_m >= self._lo32
+            keep &= depth_m < self._hi32
         else:
             depth_m = depth_m.astype(np.float64, copy=False)
             keep = depth_m >= self._lo64
@@ -326,23 +321,18 @@ class HeightmapProjector:
         rows, cols = self.shape
         n_cells = rows * cols
         height, width = self.image_shape
-        # Unseen cells keep a key of the largest float32 depth, whose height clips to 0, and of the
-        # pixel one past the image. Every kept depth is finite and below it, so it never wins a
-        # seen cell.
-        unseen_key = (_FLOAT32_MAX_BITS << _PIXEL_BITS) | (_PIXEL_MASK - height * width)
-        top = self._top_keys
-        top.fill(unseen_key)
+        # Unseen cells keep a key that decodes to the black pixel appended below and the largest
+        # float32 depth, whose height clips to 0: no separate "seen" mask is needed. Every kept
+        # depth is finite and below it, so it never wins a seen cell.
+        top = np.full(n_cells + 1, (_FLOAT32_MAX_BITS << _PIXEL_BITS) | (_PIXEL_MASK - height * width),
+                      dtype=np.int64)
         np.minimum.at(top, cell, keys)
         top = top[:n_cells]
-        unseen = top == unseen_key
         pixel = np.bitwise_and(top, _PIXEL_MASK)
         np.subtract(_PIXEL_MASK, pixel, out=pixel)
         # np.take along axis 0 moves each 3-byte pixel about twice as fast as fancy indexing of "V3".
-        # Unseen cells point one past the last pixel: clipped onto it, then blacked out (cheaper
-        # than appending a black pixel, which copies the whole image).
-        color_hm = np.take(color.reshape(-1, 3), pixel, axis=0, mode="clip")
-        color_hm[unseen] = 0
-        color_hm = color_hm.reshape(rows, cols, 3)
+        rgb = np.concatenate((color.reshape(-1, 3), np.zeros((1, 3), dtype=np.uint8)))
+        color_hm = np.take(rgb, pixel, axis=0).reshape(rows, cols, 3)
         top >>= _PIXEL_BITS
         # Height above z_min of the winning depth d: d * a_z + (t_z - z_min), in float64 as the
         # reference computes it (within 1e-16 m of its two-step sum).

@@ -121,8 +121,8 @@ def select_action(q_maps: dict[int, np.ndarray], height_hm: np.ndarray, workspac
     where the two leave no cell). ``single_object_jaw``: take the best grasp that takes one
     object (``single_object_depth``) among the ``grasp_candidates`` best, then 8 and 64 times as
     many; with ``color_hm``, HxWx3 uint8, colours count too, and a grasp may be made shallower to
-    clear an object below. When none of them does, the best grasp stands. The choice's ``grasp_depth_m`` is then set (0 = the
-    executor's own depth).
+    clear an object below (the choice's ``grasp_depth_m``; 0 = the executor's own depth). When
+    none of them does, the best grasp stands.
     Raises ValueError when no allowed primitive has a map.
     """
     allowed = set(allowed) or {PUSH, GRASP}
