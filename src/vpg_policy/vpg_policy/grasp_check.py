@@ -123,44 +123,62 @@ def count_regions(cells: np.ndarray, heights: Optional[np.ndarray] = None, max_s
         labels = updated
 
 
+@dataclasses.dataclass(frozen=True)
+class _Sweep:
+    """The heightmap under one grasp's open jaws, sampled once for every check: ``patch`` heights
+    (m, 0 off the map) and the ``rows``/``cols`` of the cells between the pads (one row per step
+    along the closing direction), and ``fingers``, the heights under the two fingers just outside."""
+
+    rows: np.ndarray
+    cols: np.ndarray
+    patch: np.ndarray
+    fingers: np.ndarray
+
+
+def _sweep(height_hm: np.ndarray, row: int, col: int, angle_rad: float, resolution_m: float,
+           jaw: JawGeometry) -> _Sweep:
+    outer = dataclasses.replace(jaw, opening_m=jaw.opening_m + 2.0 * jaw.finger_m)
+    rows, cols, inside = _jaw_cells(height_hm.shape, row, col, angle_rad, resolution_m, outer)
+    heights = np.where(inside, np.nan_to_num(height_hm)[rows, cols], 0.0)
+    reach = max(1, int(round(jaw.finger_m / resolution_m)))
+    return _Sweep(rows[reach:-reach], cols[reach:-reach], heights[reach:-reach],
+                  np.concatenate((heights[:reach], heights[-reach:])))
+
+
+def _takes_two(sweep: _Sweep, resolution_m: float, jaw: JawGeometry, local_top_m: float,
+               color_hm: Optional[np.ndarray]) -> bool:
+    fingertips = max(local_top_m - jaw.depth_m, 0.0)
+    # Something under a finger stops the descent (the arm reports it blocked) and may knock
+    # objects away.
+    if bool((sweep.fingers > fingertips + jaw.contact_m).any()):
+        return True
+    raised = sweep.patch > fingertips + jaw.contact_m
+    along = np.flatnonzero(raised.any(axis=1))
+    if along.size and (along[-1] - along[0] + 1) * resolution_m >= jaw.opening_m - jaw.clearance_m:
+        return True
+    if count_regions(raised, sweep.patch, jaw.step_m) > 1:
+        return True
+    if color_hm is None or jaw.colour_tolerance <= 0:
+        return False
+    return count_colours(color_hm[sweep.rows[raised], sweep.cols[raised]], jaw.colour_tolerance,
+                         jaw.colour_min_cells) > 1
+
+
 def grasp_may_take_two(height_hm: np.ndarray, row: int, col: int, angle_rad: float, resolution_m: float,
                        jaw: JawGeometry, local_top_m: float, color_hm: Optional[np.ndarray] = None) -> bool:
-    """True when a finger would land on something (``_fingers_blocked``), the area between the
-    open pads holds two or more separate raised parts (apart, or joined only by a step of
-    ``step_m`` in height; closing,
-    the pads would squeeze them together and lift both), a raised span along the closing line that
-    nearly fills the opening (two touching objects side by side read as one part; no single block
-    here is that wide across its graspable side), or, given ``color_hm`` (HxWx3 uint8), raised
-    cells of two colours above the fingertips (touching or stacked objects whose heights join).
+    """True when a finger would land on something (within ``finger_m`` outside the opening), the
+    area between the open pads holds two or more separate raised parts (apart, or joined only by
+    a step of ``step_m`` in height; closing, the pads would squeeze them together and lift both),
+    a raised span along the closing line that nearly fills the opening (two touching objects side
+    by side read as one part; no single block here is that wide across its graspable side), or,
+    given ``color_hm`` (HxWx3 uint8), raised cells of two colours (touching or stacked objects
+    whose heights join).
 
     Raised means above the fingertips (``local_top_m - depth``, never below the table) by
     ``contact_m``.
     """
-    if _fingers_blocked(height_hm, row, col, angle_rad, resolution_m, jaw, max(local_top_m - jaw.depth_m, 0.0)):
-        return True
-    rows, cols, inside = _jaw_cells(height_hm.shape, row, col, angle_rad, resolution_m, jaw)
-    patch = np.where(inside, np.nan_to_num(height_hm)[rows, cols], 0.0)
-    raised = patch > max(local_top_m - jaw.depth_m, 0.0) + jaw.contact_m
-    along = np.flatnonzero(raised.any(axis=1))
-    if along.size and (along[-1] - along[0] + 1) * resolution_m >= jaw.opening_m - jaw.clearance_m:
-        return True
-    if count_regions(raised, patch, jaw.step_m) > 1:
-        return True
-    if color_hm is None or jaw.colour_tolerance <= 0:
-        return False
-    return count_colours(color_hm[rows[raised], cols[raised]], jaw.colour_tolerance, jaw.colour_min_cells) > 1
-
-
-def _fingers_blocked(height_hm: np.ndarray, row: int, col: int, angle_rad: float, resolution_m: float,
-                     jaw: JawGeometry, fingertips_m: float) -> bool:
-    """True when something under a finger, just outside the opening, stands above the fingertips:
-    the descent would stop on it (the arm reports it blocked) and may knock objects away."""
-    outer = dataclasses.replace(jaw, opening_m=jaw.opening_m + 2.0 * jaw.finger_m)
-    rows, cols, inside = _jaw_cells(height_hm.shape, row, col, angle_rad, resolution_m, outer)
-    patch = np.where(inside, np.nan_to_num(height_hm)[rows, cols], 0.0)
-    reach = max(1, int(round(jaw.finger_m / resolution_m)))
-    under_fingers = np.concatenate((patch[:reach], patch[-reach:]))
-    return bool((under_fingers > fingertips_m + jaw.contact_m).any())
+    sweep = _sweep(height_hm, row, col, angle_rad, resolution_m, jaw)
+    return _takes_two(sweep, resolution_m, jaw, local_top_m, color_hm)
 
 
 def single_object_depth(height_hm: np.ndarray, row: int, col: int, angle_rad: float, resolution_m: float,
@@ -170,18 +188,18 @@ def single_object_depth(height_hm: np.ndarray, row: int, col: int, angle_rad: fl
 
     ``jaw.depth_m`` when ``grasp_may_take_two`` clears the grasp. Otherwise, given ``color_hm``:
     when raised cells of another colour than the local top's are what joins two objects (a block
-    lying on or leaning against another), the depth that keeps the fingertips ``clear_above_m`` above
-    the highest of them, if that still closes on ``min_depth_m`` of the grasped object and then
-    clears every check.
+    lying on or leaning against another), the depth that keeps the fingertips ``clear_above_m``
+    above the highest of them, if that still closes on ``min_depth_m`` of the grasped object and
+    then clears every check.
     """
-    if not grasp_may_take_two(height_hm, row, col, angle_rad, resolution_m, jaw, local_top_m, color_hm):
+    sweep = _sweep(height_hm, row, col, angle_rad, resolution_m, jaw)
+    if not _takes_two(sweep, resolution_m, jaw, local_top_m, color_hm):
         return jaw.depth_m
     if color_hm is None or jaw.colour_tolerance <= 0:
         return None
-    rows, cols, inside = _jaw_cells(height_hm.shape, row, col, angle_rad, resolution_m, jaw)
-    patch = np.where(inside, np.nan_to_num(height_hm)[rows, cols], 0.0)
+    patch = sweep.patch
     raised = patch > max(local_top_m - jaw.depth_m, 0.0) + jaw.contact_m
-    rgb = color_hm[rows, cols].astype(np.float64)
+    rgb = color_hm[sweep.rows, sweep.cols].astype(np.float64)
     bright = rgb.max(axis=-1) >= _DARKEST_COLOURED
     chroma = rgb / np.maximum(rgb.sum(axis=-1, keepdims=True), 1.0)
     # The grasped object is the one at the local top: the highest coloured raised cell.
@@ -195,7 +213,6 @@ def single_object_depth(height_hm: np.ndarray, row: int, col: int, angle_rad: fl
     depth = local_top_m - float(patch[foreign].max()) - jaw.clear_above_m
     if depth < jaw.min_depth_m:
         return None
-    shallow = dataclasses.replace(jaw, depth_m=depth)
-    if grasp_may_take_two(height_hm, row, col, angle_rad, resolution_m, shallow, local_top_m, color_hm):
+    if _takes_two(sweep, resolution_m, dataclasses.replace(jaw, depth_m=depth), local_top_m, color_hm):
         return None
     return depth
