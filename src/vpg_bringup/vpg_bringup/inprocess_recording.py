@@ -52,7 +52,7 @@ class InProcessRecorder:
         action = Action(primitive=int(choice.primitive), pixel_row=int(choice.row), pixel_col=int(choice.col),
                         rotation_index=int(choice.rotation), angle=float(choice.angle_rad),
                         q_value=float(choice.q_value), explored=bool(choice.explored),
-                        grasp_depth=float(getattr(choice, "grasp_depth_m", 0.0)),
+                        grasp_depth=float(choice.grasp_depth_m),
                         heightmap_stamp=_time_msg(step.before.stamp_ns))
         action.pose.header.frame_id = "base_link"
         action.pose.pose.position.x, action.pose.pose.position.y = target.x_m, target.y_m
