@@ -72,8 +72,10 @@ else
   say "vpg_interfaces up to date"
 fi
 
-PKG_DIGEST="$(digest "$ROOT"/src/*/setup.py "$ROOT"/src/*/setup.cfg "$ROOT"/src/*/package.xml)"
-if ! stamp_ok packages "$PKG_DIGEST"; then
+PKG_DIGEST="$(digest "$ROOT"/src/*/setup.py "$ROOT"/src/*/setup.cfg "$ROOT"/src/*/package.xml "$ROOT"/src/*/csrc/*.c)"
+# The compiled heightmap kernel lives in the source tree (editable install): rebuild if it is gone.
+if ! stamp_ok packages "$PKG_DIGEST" ||
+   ! "$VENV/bin/python" -c 'import vpg_perception._heightmap_kernel' 2>/dev/null; then
   say "installing our Python packages (editable)"
   args=()
   for pkg in "${PY_PACKAGES[@]}"; do args+=(-e "$ROOT/src/$pkg"); done
@@ -83,6 +85,8 @@ if ! stamp_ok packages "$PKG_DIGEST"; then
     cat "$STAMPS/packages.log" >&2
     fail "pip could not install the packages under src/"
   fi
+  "$VENV/bin/python" -c 'import vpg_perception._heightmap_kernel' ||
+    fail "vpg_perception's heightmap kernel did not build; see $STAMPS/packages.log"
   stamp_set packages "$PKG_DIGEST"
 else
   say "packages up to date"

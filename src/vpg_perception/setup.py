@@ -1,4 +1,4 @@
-from setuptools import find_packages, setup
+from setuptools import Extension, find_packages, setup
 
 PACKAGE = "vpg_perception"
 
@@ -6,6 +6,10 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
+    # The heightmap's per-pixel loop. -ffp-contract=off: no fused multiply-add, so its arithmetic
+    # stays bit-identical to the NumPy version's (checked by tests/perception/test_heightmap_kernel.py).
+    ext_modules=[Extension(f"{PACKAGE}._heightmap_kernel", ["csrc/heightmap_kernel.c"],
+                           extra_compile_args=["-O3", "-ffp-contract=off", "-Wall"])],
     package_data={PACKAGE: ["py.typed"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),

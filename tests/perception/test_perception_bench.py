@@ -13,6 +13,7 @@ def test_bench_json_summary(capsys):
     assert summary["image"] == "640x480" and summary["grid"] == "224x224"
     assert summary["library_runs"] == 2 and summary["reference_runs"] == 1
     assert summary["library_median_ms"] > 0 and summary["speedup"] > 0
+    assert summary["library_path"] == "compiled kernel" and summary["numpy_version_median_ms"] > 0
 
 
 def test_vpg_dispatches_bench_perception(capsys):

@@ -1,6 +1,7 @@
 """``vpg bench perception``: heightmap speed of ``compute_heightmap`` against the straightforward
 port of the original VPG ``get_heightmap`` (``heightmap_reference``), on synthetic 640x480
-tabletop frames of the sim cell, in one process pinned to one CPU core."""
+tabletop frames of the sim cell, in one process pinned to one CPU core. The library's NumPy
+version (its fallback where the compiled kernel is not built) is timed in the same run."""
 from __future__ import annotations
 
 import argparse
@@ -14,7 +15,7 @@ import time
 import numpy as np
 
 from .cell_config import load_cell_config
-from .heightmap import compute_heightmap
+from .heightmap import HeightmapProjector, compute_heightmap, kernel_available
 from .heightmap_reference import get_heightmap
 from .synthetic_scene import random_boxes, render
 
@@ -73,22 +74,28 @@ def main(argv: list[str] | None = None) -> int:
     k, pose = cell.camera.intrinsics, cell.camera.pose_matrix
     limits, resolution = cell.workspace.as_limits(), cell.heightmap_resolution
     rng = np.random.default_rng(args.seed)
-    library, library_cpu, reference, mismatches = [], [], [], 0
+    numpy_version = HeightmapProjector(k, pose, limits, resolution, (cell.camera.height, cell.camera.width),
+                                       use_kernel=False)
+    library, library_cpu, numpy_times, reference, mismatches = [], [], [], [], 0
     for index in range(args.frames):
         frame = render(cell.camera, random_boxes(cell.workspace, args.boxes, rng), rng)
         ours = compute_heightmap(frame.color, frame.depth_m, k, pose, limits, resolution)
+        fallback = numpy_version.project(frame.color, frame.depth_m)
         theirs = get_heightmap(frame.color, frame.depth_m, k, pose, limits, resolution)
-        if not (np.array_equal(ours[0], theirs[0]) and np.allclose(ours[1], theirs[1], rtol=0, atol=1e-9)):
+        if not (np.array_equal(ours[0], theirs[0]) and np.allclose(ours[1], theirs[1], rtol=0, atol=1e-9)
+                and np.array_equal(ours[0], fallback[0]) and np.array_equal(ours[1], fallback[1])):
             mismatches += 1
         wall, cpu = _time_ms(lambda: compute_heightmap(frame.color, frame.depth_m, k, pose, limits, resolution),
                              args.repeats)
         library += wall
         library_cpu += cpu
+        numpy_times += _time_ms(lambda: numpy_version.project(frame.color, frame.depth_m), args.repeats)[0]
         reference += _time_ms(lambda: get_heightmap(frame.color, frame.depth_m, k, pose, limits, resolution),
                               args.reference_repeats)[0]
-        _log.info("frame %d/%d: library median %.2f ms, reference median %.1f ms", index + 1, args.frames,
-                  np.median(library[-args.repeats:]), np.median(reference[-args.reference_repeats:]))
-    lib_ms, ref_ms = float(np.median(library)), float(np.median(reference))
+        _log.info("frame %d/%d: library median %.2f ms, its NumPy version %.2f ms, reference median %.1f ms",
+                  index + 1, args.frames, np.median(library[-args.repeats:]), np.median(numpy_times[-args.repeats:]),
+                  np.median(reference[-args.reference_repeats:]))
+    lib_ms, ref_ms, numpy_ms = float(np.median(library)), float(np.median(reference)), float(np.median(numpy_times))
     summary = {
         "benchmark": "perception.heightmap",
         "image": f"{cell.camera.width}x{cell.camera.height}",
@@ -101,6 +108,8 @@ def main(argv: list[str] | None = None) -> int:
         "library_cpu_median_ms": round(float(np.median(library_cpu)), 3),
         "library_p10_ms": round(float(np.percentile(library, 10)), 3),
         "library_p90_ms": round(float(np.percentile(library, 90)), 3),
+        "library_path": "compiled kernel" if kernel_available() else "numpy",
+        "numpy_version_median_ms": round(numpy_ms, 3),
         "reference_median_ms": round(ref_ms, 2),
         "speedup": round(ref_ms / lib_ms, 1),
         "identical_results": mismatches == 0,
@@ -120,7 +129,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  compute_heightmap   median {lib_ms:8.3f} ms  (min {summary['library_min_ms']:.3f}, "
               f"p10 {summary['library_p10_ms']:.3f}, "
               f"p90 {summary['library_p90_ms']:.3f}; {len(library)} runs)")
-        print(f"  compute_heightmap   median {summary['library_cpu_median_ms']:8.3f} ms of CPU time")
+        print(f"  compute_heightmap   median {summary['library_cpu_median_ms']:8.3f} ms of CPU time "
+              f"({summary['library_path']})")
+        print(f"  its NumPy version   median {numpy_ms:8.3f} ms  (the fallback without the kernel)")
         print(f"  reference port      median {ref_ms:8.2f} ms  ({len(reference)} runs)")
         print(f"  speed-up            {summary['speedup']:.1f}x   identical results: {summary['identical_results']}")
         print(f"  targets: <= {TARGET_MS} ms {'met' if summary['meets_2ms'] else 'NOT met'}, "

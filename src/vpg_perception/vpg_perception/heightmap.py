@@ -18,10 +18,15 @@ frame's filtering is two comparisons of the raw depth image) and the linear coef
 grid column, row and height; a frame then costs three multiply-adds per pixel of the image crop
 that sees the workspace, one ``np.maximum.at`` for the highest point per cell and one
 fancy-index write for its colour. A projector reuses its buffers: use one per thread.
+
+Where ``_heightmap_kernel`` is built (setup.py compiles ``csrc/heightmap_kernel.c``), the same
+per-pixel arithmetic runs as one C pass over the image, about twice as fast as the NumPy passes;
+the NumPy version stays as the fallback, and tests hold the two to bit-identical heightmaps.
 """
 from __future__ import annotations
 
 import dataclasses
+import sys
 import threading
 from typing import Any
 
@@ -29,8 +34,13 @@ import numpy as np
 
 from .cell_config import Workspace
 
+try:  # built by setup.py (scripts/setup.sh, colcon); without it the NumPy version runs
+    from . import _heightmap_kernel
+except ImportError:  # pragma: no cover - only on an install that skipped the C build
+    _heightmap_kernel = None
+
 __all__ = ["compute_heightmap", "HeightmapProjector", "HeightmapData", "depth_mm_to_m", "workspace_limits",
-           "grid_shape"]
+           "grid_shape", "kernel_available"]
 
 # 16UC1 depth (RealSense, our sim) is millimetres; 0 means "no return".
 DEPTH_MM_TO_M = np.float32(0.001)
@@ -40,6 +50,11 @@ _BAND_ROWS = 96
 # Kept off the far edge of the grid (in cells, 2e-12 m at 2 mm): far above float64 rounding of the
 # cell coordinate, far below anything physical.
 _SLIVER_CELLS = 1e-9
+
+
+def kernel_available() -> bool:
+    """Whether the compiled per-pixel loop is built (``HeightmapProjector`` then uses it)."""
+    return _heightmap_kernel is not None
 
 
 def depth_mm_to_m(depth_mm: np.ndarray) -> np.ndarray:
@@ -98,6 +113,8 @@ class HeightmapProjector:
 
     ``intrinsics`` 3x3 pixels; ``camera_pose`` 4x4 camera-optical-frame -> base_link; ``workspace``
     3x2 metres in base_link; ``resolution`` metres per cell; ``image_shape`` (height, width).
+    Frames go through the compiled per-pixel loop (``_heightmap_kernel``) where it is built, and
+    through the NumPy version otherwise; both give bit-identical heightmaps.
     """
 
     intrinsics: np.ndarray
@@ -105,6 +122,8 @@ class HeightmapProjector:
     workspace: np.ndarray
     resolution: float
     image_shape: tuple[int, int]
+    # False: the NumPy version even where the compiled kernel is built (for tests and benchmarks).
+    use_kernel: bool = True
 
     def __post_init__(self) -> None:
         self.intrinsics, self.camera_pose = _check_camera(self.intrinsics, self.camera_pose)
@@ -173,6 +192,9 @@ class HeightmapProjector:
         self._band_depth, self._band_col, self._band_row = (np.empty(n_band) for _ in range(3))
         self._band_int = np.empty(n_band, dtype=np.intp)
         self._keys = np.empty(n_pixels, dtype=np.int64)
+        self._kernel = _heightmap_kernel if self.use_kernel else None
+        if self._kernel is not None:
+            self._prepare_kernel()
 
     def matches(self, intrinsics: Any, camera_pose: Any, workspace: Any, resolution: float,
                 image_shape: tuple[int, int]) -> bool:
@@ -239,6 +261,8 @@ class HeightmapProjector:
             raise ValueError(f"depth must be {height}x{width} (aligned to colour), got {depth_m.shape}")
         if depth_m.dtype.kind != "f":
             raise ValueError(f"depth_m must be float metres, got {depth_m.dtype}; convert 16UC1 with depth_mm_to_m")
+        if self._kernel is not None:
+            return self._project_in_kernel(np.ascontiguousarray(color), depth_m)
         rows, cols = self.shape
         n_cells = rows * cols
         if depth_m.dtype == np.float32:
@@ -254,7 +278,8 @@ class HeightmapProjector:
         col_any = np.flatnonzero(keep.any(axis=0))
         crop = (slice(row_any[0], row_any[-1] + 1), slice(col_any[0], col_any[-1] + 1))
         crop_shape = (crop[0].stop - crop[0].start, crop[1].stop - crop[1].start)
-        if self._depth_orders_height and depth_m.dtype == np.float32 and depth_m.size <= 1 << _PIXEL_BITS:
+        if (self._depth_orders_height and depth_m.dtype == np.float32 and depth_m.size < 1 << _PIXEL_BITS
+                and _LITTLE_ENDIAN):
             cell, keys = self._crop_keys(depth_m, keep, crop, crop_shape)
             return self._top_by_depth_keys(color, cell, keys)
         cell, z = self._crop_points(depth_m, crop, crop_shape)
@@ -283,38 +308,83 @@ class HeightmapProjector:
         height_hm = np.maximum(top - self.workspace[2, 0], 0.0).astype(np.float32).reshape(rows, cols)
         return color_hm, height_hm
 
+    def _project_in_kernel(self, color: np.ndarray, depth_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``project`` through the compiled loop, with the constants of the NumPy path it mirrors."""
+        if depth_m.dtype == np.float32:
+            lo, hi, finish = self._lo32, self._hi32, self._kernel_finish32
+        else:
+            depth_m = depth_m.astype(np.float64, copy=False)
+            lo, hi, finish = self._lo64, self._hi64, self._kernel_finish64
+        rows, cols = self.shape
+        color_hm = np.empty((rows, cols, 3), dtype=np.uint8)
+        height_hm = np.empty((rows, cols), dtype=np.float32)
+        self._kernel.project(np.ascontiguousarray(depth_m), lo, hi, color, depth_m.dtype == np.float64,
+                             *self.image_shape, *self._kernel_coefficients, rows, cols, *finish,
+                             self._kernel_top, self._kernel_winner, color_hm, height_hm)
+        return color_hm, height_hm
+
+    def _prepare_kernel(self) -> None:
+        """The kernel's per-camera arguments: coefficients with their strides, and per depth type
+        the mode and height constants (h = max((top * scale + offset) + offset2, 0)) that
+        reproduce the NumPy path that type takes, rounding included."""
+        n_cells = self.shape[0] * self.shape[1]
+        self._kernel_top, self._kernel_winner = np.empty(n_cells), np.empty(n_cells, dtype=np.int64)
+        self._kernel_coefficients = (*_strided(self._col_a), float(self._col_b), *_strided(self._row_a),
+                                     float(self._row_b), *_strided(self._z_a), float(self._z_b))
+        z_min = float(self.workspace[2, 0])
+        if not self._depth_orders_height:  # top is z: z - z_min
+            self._kernel_finish32 = self._kernel_finish64 = (_heightmap_kernel.HIGHEST, 1.0, 0.0, -z_min)
+            return
+        a_z = float(self._z_a[0, 0])
+        # top is the nearest depth d. float32 (as _top_by_depth_keys): d * a_z + (t_z - z_min);
+        # float64 (as the general path): (d * a_z + t_z) - z_min.
+        self._kernel_finish32 = (_heightmap_kernel.NEAREST, a_z, float(self._z_b - self.workspace[2, 0]), 0.0)
+        self._kernel_finish64 = (_heightmap_kernel.NEAREST, a_z, float(self._z_b), -z_min)
+
     def _crop_keys(self, depth_m: np.ndarray, keep: np.ndarray, crop: tuple[slice, slice],
                    crop_shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
         """Flat (cell index, sort key) of every crop pixel for ``_top_by_depth_keys``.
 
-        Each band is finished (cell and key) while it is in cache, and float32 depth feeds the
-        float64 arithmetic directly; the pixels not kept then go to the spare cell in one sparse
-        write (masked passes over every pixel cost more: most pixels are kept).
+        A key is an int64 whose high 32 bits are the float32 depth's bits and whose low 32 bits
+        are the reversed pixel index; the low halves are written once per crop and kept, so a
+        frame writes only the depth bits. Each band is finished while it is in cache, with its
+        depth widened to float64 once for the cell arithmetic; the pixels not kept then go to the
+        spare cell in one sparse write (masked passes over every pixel cost more: most are kept).
         """
         n = crop_shape[0] * crop_shape[1]
         cell = self._cell[:n].reshape(crop_shape)
-        keys = self._keys[:n].reshape(crop_shape)
-        pixel = self._reversed_pixel_index(crop, crop_shape).reshape(crop_shape)
-        n_cells = self.shape[0] * self.shape[1]
+        keys = self._keys_for_crop(crop, crop_shape)
+        depth_bits = keys.view(np.uint32).reshape(crop_shape[0], crop_shape[1], 2)[:, :, 1]
+        n_cols = self.shape[1]
         with np.errstate(invalid="ignore", over="ignore"):
             for start, stop, band, m in self._bands(crop, crop_shape):
                 depth = depth_m[band]
-                band_cell, band_keys = cell[start:stop], keys[start:stop]
-                self._band_cells(depth, band, m, band_cell)
-                np.copyto(band_keys, depth.view(np.int32))
-                band_keys <<= _PIXEL_BITS
-                band_keys |= pixel[start:stop]
+                np.copyto(depth_bits[start:stop], depth.view(np.uint32))
+                depth64 = self._band_depth[:m].reshape(depth.shape)
+                colf = self._band_col[:m].reshape(depth.shape)
+                rowf = self._band_row[:m].reshape(depth.shape)
+                col_int = self._band_int[:m].reshape(depth.shape)
+                band_cell = cell[start:stop]
+                np.copyto(depth64, depth)
+                np.multiply(depth64, _band(self._col_a, *band), out=colf)
+                colf += self._col_b
+                np.multiply(depth64, _band(self._row_a, *band), out=rowf)
+                rowf += self._row_b
+                np.copyto(band_cell, rowf, casting="unsafe")
+                band_cell *= n_cols
+                np.copyto(col_int, colf, casting="unsafe")
+                band_cell += col_int
         # The few pixels not kept (dropouts, the crop's corners off the workspace) may hold any
         # cell index, or a key of a negative depth that would win: they go to the spare cell.
         cell = cell.reshape(-1)
-        cell[np.flatnonzero(~keep[crop])] = n_cells
+        cell[np.flatnonzero(~keep[crop])] = self.shape[0] * n_cols
         return cell, keys.reshape(-1)
 
     def _top_by_depth_keys(self, color: np.ndarray, cell: np.ndarray, keys: np.ndarray
                            ) -> tuple[np.ndarray, np.ndarray]:
         """The nearest point per cell and its pixel in one reduction (axis-aligned camera, float32 depth).
 
-        A positive float32's bit pattern orders like its value, so ``bits << 20 | (2**20 - 1 - pixel)``
+        A positive float32's bit pattern orders like its value, so ``bits << 32 | (2**32 - 1 - pixel)``
         is an int64 whose minimum per cell is the nearest depth and, on a tie, the later pixel in
         image order: the same winner as the general path, without the second pass that finds it.
         """
@@ -327,36 +397,45 @@ class HeightmapProjector:
         top = np.full(n_cells + 1, (_FLOAT32_MAX_BITS << _PIXEL_BITS) | (_PIXEL_MASK - height * width),
                       dtype=np.int64)
         np.minimum.at(top, cell, keys)
-        top = top[:n_cells]
-        pixel = np.bitwise_and(top, _PIXEL_MASK)
-        np.subtract(_PIXEL_MASK, pixel, out=pixel)
+        halves = top[:n_cells].view(np.uint32).reshape(n_cells, 2)
+        pixel = np.subtract(np.uint32(_PIXEL_MASK), halves[:, 0])
         # np.take along axis 0 moves each 3-byte pixel about twice as fast as fancy indexing of "V3".
         rgb = np.concatenate((color.reshape(-1, 3), np.zeros((1, 3), dtype=np.uint8)))
         color_hm = np.take(rgb, pixel, axis=0).reshape(rows, cols, 3)
-        top >>= _PIXEL_BITS
         # Height above z_min of the winning depth d: d * a_z + (t_z - z_min), in float64 as the
         # reference computes it (within 1e-16 m of its two-step sum).
-        z = np.multiply(top.astype(np.int32).view(np.float32), self._z_a[0, 0], dtype=np.float64)
+        z = np.multiply(halves[:, 1].view(np.float32), self._z_a[0, 0], dtype=np.float64)
         z += self._z_b - self.workspace[2, 0]
         np.maximum(z, 0.0, out=z)
         return color_hm, z.astype(np.float32).reshape(rows, cols)
 
-    def _reversed_pixel_index(self, crop: tuple[slice, slice], crop_shape: tuple[int, int]) -> np.ndarray:
-        """``2**20 - 1 - (row * width + col)`` of every crop pixel, flat; cached for the last crop."""
+    def _keys_for_crop(self, crop: tuple[slice, slice], crop_shape: tuple[int, int]) -> np.ndarray:
+        """The key buffer for this crop, its low halves holding ``2**32 - 1 - (row * width + col)``
+        of each crop pixel; rewritten only when the crop changes."""
         key = (crop[0].start, crop[1].start, crop_shape)
-        if getattr(self, "_pixel_key", None) != key:
+        n = crop_shape[0] * crop_shape[1]
+        keys = self._keys[:n].reshape(crop_shape)
+        if getattr(self, "_keys_crop", None) != key:
             width = self.image_shape[1]
             rows = np.arange(crop[0].start, crop[0].start + crop_shape[0], dtype=np.int64)
             columns = np.arange(crop[1].start, crop[1].start + crop_shape[1], dtype=np.int64)
-            self._pixel_index = (_PIXEL_MASK - (rows[:, None] * width + columns[None, :])).reshape(-1)
-            self._pixel_key = key
-        return self._pixel_index
+            keys[...] = _PIXEL_MASK - (rows[:, None] * width + columns[None, :])
+            self._keys_crop = key
+        return keys
 
 
-# Pixel indices of images up to 2**20 pixels (1280 x 800) fit below the depth bits of a sort key.
-_PIXEL_BITS = 20
+# Pixel indices of images up to 2**32 pixels fit in the low half of a sort key.
+_PIXEL_BITS = 32
 _PIXEL_MASK = np.int64((1 << _PIXEL_BITS) - 1)
 _FLOAT32_MAX_BITS = np.int64(np.array(np.finfo(np.float32).max, dtype=np.float32).view(np.int32))
+# The key halves are written through uint32 views, low half first.
+_LITTLE_ENDIAN = sys.byteorder == "little"
+
+
+def _strided(values: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """A contiguous full or ``_compact`` coefficient array with its (row, column) strides in
+    elements, 0 along an axis it is constant on: how the kernel indexes it."""
+    return values, values.shape[1] if values.shape[0] > 1 else 0, 1 if values.shape[1] > 1 else 0
 
 
 def _compact(values: np.ndarray) -> np.ndarray:

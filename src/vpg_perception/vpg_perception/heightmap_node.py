@@ -16,6 +16,7 @@ from vpg_interfaces.msg import Heightmap
 
 from .cell_config import Workspace, pose_to_matrix
 from .frame_pipeline import KINDS, SOURCES, FrameRejected, HeightmapPipeline
+from .heightmap import kernel_available
 from .ros_conversions import camera_info_to_k, depth_image_to_m, heightmap_to_msg, image_to_numpy, stamp_to_ns
 
 # The sim cell's values (config/sim_cell.yaml "/**"), so the node runs with no arguments.
@@ -61,6 +62,11 @@ class HeightmapNode(Node):
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(self.get_parameter("diagnostics_period_s").value, self.diagnostics_callback)
         self._rejected_at_last_report = 0
+        if kernel_available():
+            self.get_logger().info("heightmaps through the compiled kernel")
+        else:
+            self.get_logger().warning("vpg_perception._heightmap_kernel is not built: heightmaps take the "
+                                      "NumPy version, about twice as slow (build with make setup or colcon)")
 
     def _make_pipeline(self) -> HeightmapPipeline:
         value = lambda name: self.get_parameter(name).value  # noqa: E731
