@@ -94,6 +94,15 @@ static inline void nearest_row_keys(const float *depth, const float *lo, const f
     }
 }
 
+/* An AVX2 copy next to the baseline one, picked at load time where the CPU has it (GCC and Clang
+ * on x86-64 Linux): the row loop then converts and multiplies four depths at a time, not two. */
+#if defined(__x86_64__) && defined(__linux__) && (defined(__GNUC__) || defined(__clang__))
+#define VECTOR_CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define VECTOR_CLONES
+#endif
+
+VECTOR_CLONES
 static void nearest_float32(const float *depth, const float *lo, const float *hi, const Coefficient *col_a,
                             double col_b, const Coefficient *row_a, double row_b, Py_ssize_t height,
                             Py_ssize_t width, Py_ssize_t n_rows, Py_ssize_t n_cols, int32_t *row_cells,
