@@ -30,6 +30,8 @@ def test_colcon_build_lays_out_ros2_run_entries(tmp_path):
         assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / package).is_file()
         assert (prefix / "share" / package / "package.xml").is_file()
     assert (install / "vpg_bringup" / "share" / "vpg_bringup" / "launch" / "vpg_graph.launch.py").is_file()
+    # colcon compiles the heightmap kernel too (setup.py's ext_modules).
+    assert list((install / "vpg_perception" / "lib").glob("python3.*/site-packages/vpg_perception/_heightmap_kernel*.so"))
     site = next((install / "vpg_bringup" / "lib").glob("python3.*/site-packages"))
     run = subprocess.run([sys.executable, str(install / "vpg_bringup" / "lib" / "vpg_bringup" / "vpg"), "--help"],
                          env=dict(env, PYTHONPATH=str(site)), capture_output=True, text=True, timeout=60)

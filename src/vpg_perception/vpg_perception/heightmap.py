@@ -1,4 +1,4 @@
-"""RGB-D image -> orthographic top-down heightmap (the VPG state), vectorised NumPy.
+"""RGB-D image -> orthographic top-down heightmap (the VPG state): NumPy, per-pixel loop in C where built.
 
 Same result as the original VPG ``utils.get_heightmap`` (see ``heightmap_reference``): each valid
 depth pixel is back-projected with the pinhole intrinsics, moved into ``base_link`` with the
