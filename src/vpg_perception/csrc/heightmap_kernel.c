@@ -30,40 +30,6 @@ typedef struct {
     Py_ssize_t stride_v, stride_u;
 } Coefficient;
 
-/* The generic loop (float64 depth, or a camera that is not axis-aligned): one pixel at a time.
- * Branch-free updates: which point of a cell wins is data, and mispredicted branches cost more
- * than the two selects. */
-#define GENERIC_LOOP(DEPTH_T, NEAREST)                                                          \
-    do {                                                                                        \
-        const DEPTH_T *depth = (const DEPTH_T *)depth_buf.buf;                                  \
-        const DEPTH_T *lo = (const DEPTH_T *)lo_buf.buf;                                        \
-        const DEPTH_T *hi = (const DEPTH_T *)hi_buf.buf;                                        \
-        for (Py_ssize_t v = 0; v < height; ++v) {                                               \
-            const double *col_row = col_a.data + v * col_a.stride_v;                            \
-            const double *row_row = row_a.data + v * row_a.stride_v;                            \
-            const double *z_row = z_a.data + v * z_a.stride_v;                                  \
-            for (Py_ssize_t u = 0; u < width; ++u) {                                            \
-                const Py_ssize_t p = v * width + u;                                             \
-                const DEPTH_T dv = depth[p];                                                    \
-                if (!(dv >= lo[p] && dv < hi[p])) continue;                                     \
-                const double d = (double)dv;                                                    \
-                double colf = d * col_row[u * col_a.stride_u];                                  \
-                colf += col_b;                                                                  \
-                double rowf = d * row_row[u * row_a.stride_u];                                  \
-                rowf += row_b;                                                                  \
-                /* Never true for a kept pixel; keeps the casts defined and the index inside. */ \
-                if (!(rowf > -1.0 && rowf < (double)n_rows && colf > -1.0 && colf < (double)n_cols)) \
-                    continue;                                                                   \
-                const Py_ssize_t cell = (Py_ssize_t)rowf * n_cols + (Py_ssize_t)colf;          \
-                double value = d;                                                               \
-                if (!(NEAREST)) { value = d * z_row[u * z_a.stride_u]; value += z_b; }          \
-                const int wins = (NEAREST) ? value <= top[cell] : value >= top[cell];           \
-                top[cell] = wins ? value : top[cell];                                           \
-                winner[cell] = wins ? p : winner[cell];                                         \
-            }                                                                                   \
-        }                                                                                       \
-    } while (0)
-
 /* The fast path (float32 depth, axis-aligned camera looking down: the nearest point is the
  * highest), in two loops per image row. The first has no branches, so the compiler vectorises
  * it: each pixel's cell (-1 = not kept) and its key, an unsigned 64-bit integer holding the
@@ -129,6 +95,87 @@ static void nearest_float32(const float *depth, const float *lo, const float *hi
     }
 }
 
+/* The general path (float64 depth, or a camera that is not axis-aligned), also a row at a time:
+ * a branch-free loop gives each pixel its cell (-1 = not kept) and its value (the depth where the
+ * nearest point wins, else z = d*z_a + z_b), then a sequential loop keeps per cell the smallest
+ * depth or the largest z, a later pixel winning a tie. Coefficient rows are contiguous here (the
+ * caller spreads a stride-0 one into a row buffer). */
+#define GENERAL_ROW(NAME, DEPTH_T, NEAREST)                                                     \
+    static inline void NAME(const DEPTH_T *depth, const DEPTH_T *lo, const DEPTH_T *hi,         \
+                            const double *col_a, double col_b, const double *row_a, double row_b, \
+                            const double *z_a, double z_b, Py_ssize_t width, Py_ssize_t n_rows, \
+                            Py_ssize_t n_cols, int32_t *cell_out, double *value_out) {          \
+        for (Py_ssize_t u = 0; u < width; ++u) {                                                \
+            const DEPTH_T dv = depth[u];                                                        \
+            const double d = (double)dv;                                                        \
+            double colf = d * col_a[u];                                                         \
+            colf += col_b;                                                                      \
+            double rowf = d * row_a[u];                                                         \
+            rowf += row_b;                                                                      \
+            const int kept = (dv >= lo[u]) & (dv < hi[u]) & (rowf > -1.0) & (rowf < (double)n_rows) & \
+                             (colf > -1.0) & (colf < (double)n_cols);                           \
+            const double row_safe = kept ? rowf : 0.0, col_safe = kept ? colf : 0.0;            \
+            const int32_t cell = (int32_t)row_safe * (int32_t)n_cols + (int32_t)col_safe;      \
+            cell_out[u] = kept ? cell : -1;                                                     \
+            double value = d;                                                                   \
+            if (!(NEAREST)) {                                                                   \
+                value = d * z_a[u];                                                             \
+                value += z_b;                                                                   \
+            }                                                                                   \
+            value_out[u] = value;                                                               \
+        }                                                                                       \
+    }
+GENERAL_ROW(nearest_row_f32, float, 1)
+GENERAL_ROW(highest_row_f32, float, 0)
+GENERAL_ROW(nearest_row_f64, double, 1)
+GENERAL_ROW(highest_row_f64, double, 0)
+
+/* A coefficient's row v as a contiguous run of width values: in place, or spread into scratch. */
+static inline const double *coefficient_row(const Coefficient *c, Py_ssize_t v, Py_ssize_t width, double *scratch) {
+    const double *row = c->data + v * c->stride_v;
+    if (c->stride_u == 1) return row;
+    for (Py_ssize_t u = 0; u < width; ++u) scratch[u] = row[0];
+    return scratch;
+}
+
+typedef struct {
+    const void *depth, *lo, *hi;
+    int depth_is_double, nearest;
+    Coefficient col_a, row_a, z_a;
+    double col_b, row_b, z_b;
+    Py_ssize_t height, width, n_rows, n_cols;
+} Frame;
+
+VECTOR_CLONES
+static void general_reduce(const Frame *f, int32_t *row_cells, double *row_values, double *scratch,
+                           double *top, int64_t *winner) {
+    const Py_ssize_t width = f->width;
+    const double start = f->nearest ? INFINITY : -INFINITY;
+    for (Py_ssize_t c = 0; c < f->n_rows * f->n_cols; ++c) { top[c] = start; winner[c] = -1; }
+    for (Py_ssize_t v = 0; v < f->height; ++v) {
+        const Py_ssize_t p0 = v * width;
+        const double *col_a = coefficient_row(&f->col_a, v, width, scratch);
+        const double *row_a = coefficient_row(&f->row_a, v, width, scratch + width);
+        const double *z_a = coefficient_row(&f->z_a, v, width, scratch + 2 * width);
+#define ROW(FN, T) FN((const T *)f->depth + p0, (const T *)f->lo + p0, (const T *)f->hi + p0, col_a, f->col_b, \
+                      row_a, f->row_b, z_a, f->z_b, width, f->n_rows, f->n_cols, row_cells, row_values)
+        if (f->depth_is_double) {
+            if (f->nearest) ROW(nearest_row_f64, double); else ROW(highest_row_f64, double);
+        } else {
+            if (f->nearest) ROW(nearest_row_f32, float); else ROW(highest_row_f32, float);
+        }
+#undef ROW
+        for (Py_ssize_t u = 0; u < width; ++u) {
+            const int32_t cell = row_cells[u];
+            if (cell < 0) continue;
+            const double value = row_values[u];
+            const int wins = f->nearest ? value <= top[cell] : value >= top[cell];
+            top[cell] = wins ? value : top[cell];
+            winner[cell] = wins ? p0 + u : winner[cell];
+        }
+    }
+}
+
 /* One cell's colour and height from its winning value (depth or z) and pixel (-1: none). */
 typedef struct {
     const uint8_t *rgb;
@@ -169,7 +216,7 @@ static PyObject *project(PyObject *self, PyObject *args) {
                         &top_buf, &winner_buf, &color_out, &height_out};
     PyObject *result = NULL;
     int32_t *row_cells = NULL;
-    uint64_t *row_keys = NULL;
+    void *row_buffer = NULL;
     const Py_ssize_t n_pixels = height * width, n_cells = n_rows * n_cols;
     const Py_ssize_t depth_size = depth_is_double ? (Py_ssize_t)sizeof(double) : (Py_ssize_t)sizeof(float);
     if (height < 1 || width < 1 || n_rows < 1 || n_cols < 1 || depth_buf.len != n_pixels * depth_size ||
@@ -195,15 +242,18 @@ static PyObject *project(PyObject *self, PyObject *args) {
                       z_a = {z_buf.buf, z_sv, z_su};
     double *top = (double *)top_buf.buf;
     int64_t *winner = (int64_t *)winner_buf.buf;
-    const int fast = mode == MODE_NEAREST && !depth_is_double && n_pixels <= (Py_ssize_t)UINT32_MAX &&
-                     n_cells <= INT32_MAX && (col_su == 0 || col_su == 1) && (row_su == 0 || row_su == 1);
-    if (fast) {
-        row_cells = PyMem_Malloc((size_t)width * sizeof *row_cells);
-        row_keys = PyMem_Malloc((size_t)width * sizeof *row_keys);
-        if (row_cells == NULL || row_keys == NULL) {
-            PyErr_NoMemory();
-            goto done;
-        }
+    if (n_cells > INT32_MAX || col_su > 1 || row_su > 1 || z_su > 1) {
+        PyErr_SetString(PyExc_ValueError, "heightmap kernel: more than 2**31 cells, or a coefficient stride "
+                                          "along image rows other than 0 or 1");
+        goto done;
+    }
+    const int fast = mode == MODE_NEAREST && !depth_is_double && n_pixels <= (Py_ssize_t)UINT32_MAX;
+    /* Row buffers: cells, and keys (fast path) or values and three spread coefficient rows. */
+    row_cells = PyMem_Malloc((size_t)width * sizeof *row_cells);
+    row_buffer = PyMem_Malloc((size_t)width * (fast ? sizeof(uint64_t) : 4 * sizeof(double)));
+    if (row_cells == NULL || row_buffer == NULL) {
+        PyErr_NoMemory();
+        goto done;
     }
 
     const Finish finish = {rgb_buf.buf, color_out.buf, height_out.buf, h_scale, h_offset, h_offset2};
@@ -212,7 +262,7 @@ static PyObject *project(PyObject *self, PyObject *args) {
         /* The keys go in the winner buffer (uint64 may alias int64), then become pixel and depth. */
         uint64_t *top_key = (uint64_t *)winner_buf.buf;
         nearest_float32(depth_buf.buf, lo_buf.buf, hi_buf.buf, &col_a, col_b, &row_a, row_b, height, width,
-                        n_rows, n_cols, row_cells, row_keys, top_key);
+                        n_rows, n_cols, row_cells, (uint64_t *)row_buffer, top_key);
         for (Py_ssize_t c = 0; c < n_cells; ++c) {
             const uint64_t key = top_key[c];
             const uint32_t bits = (uint32_t)(key >> 32);
@@ -222,13 +272,10 @@ static PyObject *project(PyObject *self, PyObject *args) {
                         &finish);
         }
     } else {
-        const double start = mode == MODE_NEAREST ? INFINITY : -INFINITY;
-        for (Py_ssize_t c = 0; c < n_cells; ++c) { top[c] = start; winner[c] = -1; }
-        if (depth_is_double) {
-            if (mode == MODE_NEAREST) GENERIC_LOOP(double, 1); else GENERIC_LOOP(double, 0);
-        } else {
-            if (mode == MODE_NEAREST) GENERIC_LOOP(float, 1); else GENERIC_LOOP(float, 0);
-        }
+        const Frame frame = {depth_buf.buf, lo_buf.buf, hi_buf.buf, depth_is_double, mode == MODE_NEAREST,
+                             col_a, row_a, z_a, col_b, row_b, z_b, height, width, n_rows, n_cols};
+        double *row_values = row_buffer;
+        general_reduce(&frame, row_cells, row_values, row_values + width, top, winner);
         for (Py_ssize_t c = 0; c < n_cells; ++c) finish_cell(c, top[c], winner[c], &finish);
     }
     Py_END_ALLOW_THREADS
@@ -236,7 +283,7 @@ static PyObject *project(PyObject *self, PyObject *args) {
     Py_INCREF(result);
 done:
     PyMem_Free(row_cells);
-    PyMem_Free(row_keys);
+    PyMem_Free(row_buffer);
     for (size_t i = 0; i < sizeof(all) / sizeof(all[0]); ++i) PyBuffer_Release(all[i]);
     return result;
 }

@@ -5,6 +5,7 @@ version (its fallback where the compiled kernel is not built) is timed in the sa
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import os
@@ -56,6 +57,9 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--all-cores", action="store_true", help="do not pin the process to one core")
     parser.add_argument("--config", default=None, help="cell parameter file (default config/sim_cell.yaml)")
+    parser.add_argument("--camera-pose", type=float, nargs=7, metavar=("X", "Y", "Z", "QX", "QY", "QZ", "QW"),
+                        help="camera pose in base_link instead of the config's, e.g. the original's oblique view: "
+                             "$(python -c 'from vpg_sim_bridge.camera import oblique_camera_pose as p; print(*p())')")
     parser.add_argument("--json", action="store_true", help="print a JSON summary on stdout instead of text")
     args = parser.parse_args(argv)
     if args.frames < 1 or args.repeats < 1 or args.reference_repeats < 1:
@@ -71,14 +75,16 @@ def main(argv: list[str] | None = None) -> int:
         pinned = min(os.sched_getaffinity(0))
         os.sched_setaffinity(0, {pinned})
     cell = load_cell_config(args.config)
-    k, pose = cell.camera.intrinsics, cell.camera.pose_matrix
+    camera = cell.camera if args.camera_pose is None else dataclasses.replace(cell.camera,
+                                                                             pose_xyz_quat=tuple(args.camera_pose))
+    k, pose = camera.intrinsics, camera.pose_matrix
     limits, resolution = cell.workspace.as_limits(), cell.heightmap_resolution
     rng = np.random.default_rng(args.seed)
     numpy_version = HeightmapProjector(k, pose, limits, resolution, (cell.camera.height, cell.camera.width),
                                        use_kernel=False)
     library, library_cpu, numpy_times, reference, mismatches = [], [], [], [], 0
     for index in range(args.frames):
-        frame = render(cell.camera, random_boxes(cell.workspace, args.boxes, rng), rng)
+        frame = render(camera, random_boxes(cell.workspace, args.boxes, rng), rng)
         ours = compute_heightmap(frame.color, frame.depth_m, k, pose, limits, resolution)
         fallback = numpy_version.project(frame.color, frame.depth_m)
         theirs = get_heightmap(frame.color, frame.depth_m, k, pose, limits, resolution)
@@ -100,6 +106,7 @@ def main(argv: list[str] | None = None) -> int:
         "benchmark": "perception.heightmap",
         "image": f"{cell.camera.width}x{cell.camera.height}",
         "grid": "x".join(str(v) for v in cell.grid_shape),
+        "camera_pose": list(camera.pose_xyz_quat),
         "frames": args.frames,
         "library_runs": len(library),
         "reference_runs": len(reference),
