@@ -1,6 +1,7 @@
 # policy_node parameters (vpg_policy): the Q-networks, exploration, learning and checkpoints.
-# Loaded after sim_cell.yaml / real_cell.yaml (the cell geometry comes from there and from each
-# Heightmap message). The node's declared defaults are these same values.
+# Loaded after sim_cell.yaml / real_cell.yaml: the cell geometry comes from their "/**" section
+# (workspace and heightmap_resolution give the grid size; the jaw, below) and from each Heightmap
+# message. The node's declared defaults are these same values.
 policy_node:
   ros__parameters:
     # fast: the small CPU FCN pair (default); densenet: the paper's DenseNet-121 trunks at 640x640
@@ -30,12 +31,12 @@ policy_node:
     # Grasp only within this height (m) of the highest cell (0 = anywhere): piles come apart from
     # the top, so a grasp does not lift what lies on the grasped object (docs/results.md).
     grasp_top_layer_m: 0.02
-    # Skip grasps whose jaws would close on two objects the heightmap shows apart; the jaw numbers
-    # must match the executor's gripper_open_width_m and grasp_depth_m (config/sim_cell.yaml).
+    # Skip grasps whose jaws would close on two objects the heightmap shows apart. The jaw is the
+    # cell's ("/**" of sim_cell.yaml / real_cell.yaml): jaw_opening_m = gripper_open_width_m,
+    # jaw_grasp_depth_m = grasp_depth_m, jaw_pad_width_m = finger_pad_width_m, the executor's own
+    # numbers. Not set here, so that they follow the cell; `vpg evaluate` sets them from a
+    # checkpoint (policy_node:jaw_opening_m=...) to test a model with the jaw it was trained with.
     single_object_grasps: true
-    jaw_opening_m: 0.08
-    jaw_pad_width_m: 0.03
-    jaw_grasp_depth_m: 0.03
     # Raised cells of two colours between the jaws are two objects (0 = heights only).
     jaw_colour_tolerance: 0.03
     # Prioritised replay: transitions kept (about 250 KB each) and the power-law exponent.

@@ -16,6 +16,12 @@
     table_height: -0.255
     drop_position: [0.524, -0.45, 0.0]
     tool_length: 0.215
+    # OnRobot RG2 jaws (m; 0..0.110 m stroke): the opening executor_node commands, the grasp depth
+    # below the local top, the finger pad width. policy_node's single-object grasp check takes its
+    # jaw_* geometry from these three (as in sim_cell.yaml): measure YOUR fingers' pad width.
+    gripper_open_width_m: 0.1
+    grasp_depth_m: 0.04
+    finger_pad_width_m: 0.03
     # Calibration checkerboard on the tool (`vpg calibrate`): squares along tool0 x and y, square
     # size (m), centre of its camera-facing surface in tool0 (m). Measure YOUR board and where it
     # sits on the tool: an offset error moves the calibrated camera by the same amount.
@@ -42,14 +48,12 @@ executor_node:
     min_tcp_height_m: 0.005
     min_link_height_m: 0.06
     approach_height_m: 0.15
-    grasp_depth_m: 0.04
     grasp_min_height_m: 0.02
     push_height_m: 0.01
     push_min_height_m: 0.01
     push_length_m: 0.1
     local_top_radius_m: 0.01
-    # OnRobot RG2: 0..0.110 m stroke.
-    gripper_open_width_m: 0.1
+    # The opening is gripper_open_width_m in "/**".
     gripper_closed_width_m: 0.0
     grasp_success_min_width_m: 0.008
     gripper_timeout_s: 3.0

@@ -1,6 +1,8 @@
 # Parameters of the simulated cell (PyBullet stand-in for the UR5 + RG2 + RealSense).
 # The "/**" section is the one cell geometry shared by every node and by the pure libraries
-# (vpg_perception.cell_config.load_cell_config reads it); node sections follow.
+# (vpg_perception.cell_config.load_cell_config reads it); node sections follow. The nodes get it as
+# parameters (`vpg launch` passes this file) and never read the file; their built-in defaults are
+# vpg_perception.cell_config.BUILTIN_SIM_CELL, which must equal this section (a test checks).
 /**:
   ros__parameters:
     use_sim_time: true
@@ -24,6 +26,15 @@
     drop_position: [-0.5, -0.45, 0.25]
     # Distance from tool0 along its z axis to the fingertip centre (RG2 tool centre point), metres.
     tool_length: 0.215
+    # RG2 jaws (m): the opening executor_node commands before a grasp, how far below the local top
+    # it grasps, and the finger pad width across the closing direction. policy_node's single-object
+    # grasp check takes its jaw_opening_m, jaw_grasp_depth_m and jaw_pad_width_m from these three,
+    # so both nodes see one jaw. The original's 4 cm depth (and a 10 cm opening) lifted a block
+    # lying under a 2.5 cm one, or a neighbour, with it in 30-object piles: one success for two
+    # objects, so the run cannot complete (docs/results.md). Training used 4 cm and 10 cm.
+    gripper_open_width_m: 0.08
+    grasp_depth_m: 0.03
+    finger_pad_width_m: 0.03
     # Calibration checkerboard on the tool (`vpg calibrate`): squares along tool0 x and y, square
     # size (m), centre of its camera-facing surface in tool0 (m). sim_node draws this board when
     # started with calibration_target:=true.
@@ -79,20 +90,16 @@ executor_node:
     max_tcp_height_m: 0.4
     min_tcp_height_m: 0.005
     min_link_height_m: 0.06
-    # Primitives (metres): approach/lift height, grasp 3 cm below the local top but >= table + 2 cm,
-    # push 1 cm above the local top (>= table + 1 cm) for 10 cm. The original's 4 cm (and a 10 cm
-    # opening) lifted a block lying under a 2.5 cm one, or a neighbour, with it in 30-object piles:
-    # one success for two objects, so the run cannot complete (docs/results.md). Training used 4 cm
-    # and 10 cm.
+    # Primitives (metres): approach/lift height, grasp grasp_depth_m ("/**") below the local top but
+    # >= table + 2 cm, push 1 cm above the local top (>= table + 1 cm) for 10 cm.
     approach_height_m: 0.15
-    grasp_depth_m: 0.03
     grasp_min_height_m: 0.02
     push_height_m: 0.01
     push_min_height_m: 0.01
     push_length_m: 0.1
     local_top_radius_m: 0.01
-    # RG2 widths (m): open, closed, and the width above which a closed grasp holds something.
-    gripper_open_width_m: 0.08
+    # RG2 widths (m): closed, and the width above which a closed grasp holds something (the opening
+    # is gripper_open_width_m in "/**").
     gripper_closed_width_m: 0.0
     grasp_success_min_width_m: 0.008
     gripper_timeout_s: 2.0
@@ -128,7 +135,7 @@ heightmap_node:
     diagnostics_period_s: 1.0
     base_frame: base_link
 
-# `vpg calibrate` (vpg_bringup.calibrate_cli): the tool grid and the target on the tool. Command-line
+# `vpg calibrate` (vpg_bringup.calibration.cli): the tool grid and the target on the tool. Command-line
 # options override these; only the "/**" camera_pose and depth_scale above are ever written.
 vpg_calibrate:
   ros__parameters:

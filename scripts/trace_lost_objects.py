@@ -7,7 +7,7 @@ incomplete. The simulator's ground truth (never a policy input) shows which obje
 they were, and which of them were lifted with the gripper when the carry to the bin began.
 
     .venv/bin/python scripts/trace_lost_objects.py --random 30 --seed 0
-    .venv/bin/python scripts/trace_lost_objects.py --test-case ../shared/vpg_objects/test-cases/test-10-obj-03.txt
+    .venv/bin/python scripts/trace_lost_objects.py --test-case test-10-obj-03.txt   # a shipped case by name, or a path
     .venv/bin/python scripts/trace_lost_objects.py --random 30 --seed 0 --open-width 0.1 --grasp-depth 0.04 \\
         --top-layer 0 --no-single-object     # the settings the policy was trained with
 
@@ -28,7 +28,8 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     scene = parser.add_mutually_exclusive_group()
     scene.add_argument("--random", type=int, default=30, help="random objects (default 30)")
-    scene.add_argument("--test-case", type=pathlib.Path, help="an upstream-format test-case file instead")
+    scene.add_argument("--test-case", type=pathlib.Path,
+                       help="a test-case file, or the name of a shipped one (test-10-obj-03.txt), instead")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--method", default="vpg", choices=["vpg", "grasping-only", "reactive"])
     parser.add_argument("--weights", type=pathlib.Path, help="checkpoint (default: the shipped one of --method)")
@@ -42,10 +43,11 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(list(sys.argv[1:] if argv is None else argv))
-    from vpg_bringup.inprocess_cell import InProcessCell
-    from vpg_bringup.inprocess_evaluate import checkpoint_config, default_weights
-    from vpg_bringup.inprocess_loop import InProcessPolicy, action_of
+    from vpg_bringup.inprocess.cell import InProcessCell
+    from vpg_bringup.inprocess.policy import InProcessPolicy
+    from vpg_bringup.policy_settings import checkpoint_config, default_weights
     from vpg_executor import motion
+    from vpg_perception.task import Primitive
 
     weights = args.weights or default_weights(args.method)
     config = checkpoint_config(weights, args.method)
@@ -77,11 +79,11 @@ def main(argv: list[str] | None = None) -> int:
         for action in range(1, args.max_actions + 1):
             lifted.clear()
             choice = policy.choose(cell.observe(), explore=False)
-            step = cell.step(action_of(choice))
+            step = cell.step(choice)
             after = {s.name: s for s in cell.sim.object_states()}
             gone = [k for k in after if before[k].in_workspace and not after[k].in_workspace]
             successes += int(step.grasp_success)
-            kind = "grasp" if choice.primitive == 1 else "push"
+            kind = Primitive(choice.primitive).label
             extra = len(gone) - int(step.grasp_success)
             lost += max(extra, 0)
             note = ""

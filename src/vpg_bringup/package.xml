@@ -13,6 +13,18 @@
   <exec_depend>vpg_policy</exec_depend>
   <exec_depend>vpg_executor</exec_depend>
   <exec_depend>vpg_sim_bridge</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <!-- launch/vpg_graph.launch.py (for `ros2 launch`; `vpg launch` does not need them) -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-torch</exec_depend>
+  <!-- evaluation and calibration plots -->
+  <exec_depend>python3-matplotlib</exec_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -10,6 +10,8 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>vpg_interfaces</exec_depend>
   <exec_depend>vpg_perception</exec_depend>
+  <!-- the PyBullet motion backend (sim_motion.py) -->
+  <exec_depend>vpg_sim_bridge</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
@@ -17,9 +19,13 @@
   <exec_depend>action_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <!-- the real robot's FollowJointTrajectory / ParallelGripperCommand adapters (ros_motion.py);
+       without it the executor falls back to the drivers' topics -->
+  <exec_depend>control_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- Python packages from PyPI (no rosdep keys): ruckig, mcap, mcap-ros2-support, rosbags. -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- Python packages from PyPI (no rosdep keys; pinned in requirements.txt): ruckig, mcap. -->
 
   <export>
     <build_type>ament_python</build_type>

@@ -10,8 +10,12 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>vpg_interfaces</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <!-- calibration target detection (vpg calibrate) -->
   <exec_depend>python3-opencv</exec_depend>
 

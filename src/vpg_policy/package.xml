@@ -11,6 +11,11 @@
   <exec_depend>vpg_interfaces</exec_depend>
   <exec_depend>vpg_perception</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-torch</exec_depend>
 
   <export>
     <build_type>ament_python</build_type>

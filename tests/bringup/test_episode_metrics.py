@@ -1,7 +1,11 @@
 """The run-ending rule and the paper's metrics, on hand-made runs."""
 import pytest
 
-from vpg_bringup.episode import GRASP, PUSH, EpisodeTracker, RunRecord, StepOutcome, markdown_table, scenario_metrics
+from vpg_bringup.episode import EpisodeStep, EpisodeTracker, RunRecord
+from vpg_bringup.evaluation import markdown_table, scenario_metrics
+from vpg_perception.task import Primitive
+
+PUSH, GRASP = Primitive.PUSH, Primitive.GRASP
 
 
 def run(n, outcomes, **kw):
@@ -9,7 +13,7 @@ def run(n, outcomes, **kw):
     for primitive, success, change in outcomes:
         if tracker.done():
             break
-        tracker.add(StepOutcome(primitive, success, change, 1.0 if success else 0.0))
+        tracker.add(EpisodeStep(primitive, success, change, 1.0 if success else 0.0))
     tracker.done()
     return tracker.record
 

@@ -5,9 +5,14 @@ import math
 import numpy as np
 import pytest
 
-from vpg_bringup.episode import GRASP, PUSH
-from vpg_bringup.inprocess_cell import CellAction, InProcessCell
-from vpg_bringup.inprocess_loop import InProcessPolicy, make_policy_config, run_episode
+from vpg_bringup.episode import run_episode
+from vpg_bringup.inprocess.cell import InProcessCell
+from vpg_bringup.inprocess.policy import InProcessPolicy
+from vpg_bringup.policy_settings import make_policy_config
+from vpg_executor.step import PrimitiveRequest as CellAction
+from vpg_perception.task import Primitive
+
+PUSH, GRASP = Primitive.PUSH, Primitive.GRASP
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +32,7 @@ def test_grasp_on_a_lone_block_succeeds_and_clears_the_table(cell):
     assert step.objects_left == 0
     assert step.after.stamp_ns > step.before.stamp_ns
     # The executor's record of the step, stamped with the two heightmaps.
-    assert step.transition.heightmap_before_stamp_s == pytest.approx(step.before.stamp_ns * 1e-9)
+    assert step.score.heightmap_before_stamp_s == pytest.approx(step.before.stamp_ns * 1e-9)
     assert step.after.height.max() < 0.01
 
 
@@ -46,7 +51,7 @@ def test_same_seed_gives_the_same_transitions(cell):
         policy = InProcessPolicy(make_policy_config("vpg", 3, {"device": "cpu", "use_object_mask": True}))
         steps = []
         run_episode(cell, policy, "t", 2, "", 5, explore=True, train=True, reset_weights=False, max_actions=2,
-                    on_step=lambda rec, out, step, choice: steps.append(
+                    on_step=lambda rec, step, choice: steps.append(
                         (choice.primitive, choice.row, choice.col, choice.rotation, step.grasp_success,
                          step.change_detected, step.reward, float(step.before.height.sum()))))
         return steps, policy.trainer.iteration
@@ -80,7 +85,7 @@ def test_train_writes_log_curve_checkpoint_and_resumes(tmp_path):
 @pytest.mark.slow
 def test_evaluate_inprocess_reports_the_paper_metrics(tmp_path, capsys):
     from vpg_bringup.evaluate_cli import main
-    from vpg_bringup.inprocess_train import export_weights
+    from vpg_bringup.inprocess.policy import export_weights
     assert _train(tmp_path / "train", 1) == 0
     weights = export_weights(tmp_path / "train" / "checkpoints" / "latest.pt", tmp_path / "w.pt")
     assert weights.stat().st_size < 1_000_000  # no replay in shipped weights

@@ -3,7 +3,7 @@ import pathlib
 
 import pytest
 
-from vpg_bringup.inprocess_compare import agree, graph_steps, inprocess_steps
+from vpg_bringup.inprocess.compare import agree, graph_steps, inprocess_steps
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
 WEIGHTS = REPO / "weights" / "vpg_default.pt"

@@ -7,8 +7,8 @@ import pathlib
 import numpy as np
 import pytest
 
-from vpg_bringup.offline_bags import BagSample, load_bag, split_holdout
-from vpg_bringup.offline_train import roc_auc
+from vpg_bringup.offline.bags import BagSample, load_bag, split_holdout
+from vpg_bringup.offline.train import roc_auc
 
 
 def test_roc_auc_ranks_outcomes():
@@ -29,14 +29,16 @@ def test_holdout_is_the_end_of_each_bag():
 @pytest.fixture(scope="module")
 def recorded_bag(tmp_path_factory):
     """Three actions of an in-process run recorded as the executor records a graph run."""
-    from vpg_bringup.inprocess_cell import InProcessCell
-    from vpg_bringup.inprocess_loop import InProcessPolicy, make_policy_config, run_episode
-    from vpg_bringup.inprocess_recording import InProcessRecorder
+    from vpg_bringup.inprocess.cell import InProcessCell
+    from vpg_bringup.episode import run_episode
+    from vpg_bringup.inprocess.policy import InProcessPolicy
+    from vpg_bringup.policy_settings import make_policy_config
+    from vpg_bringup.inprocess.recording import InProcessRecorder
     path = tmp_path_factory.mktemp("bags") / "run.mcap"
     recorder = InProcessRecorder(path)
     steps = []
 
-    def on_step(record, outcome, step, choice):
+    def on_step(record, step, choice):
         recorder.write_step(step, choice)
         steps.append((step, choice))
 

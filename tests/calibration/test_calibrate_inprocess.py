@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from calibration_helpers import TRUE_POSE, heightmap_iou, perturbed_config
-from vpg_bringup import calibrate_cli
+from vpg_bringup.calibration import cli as calibrate_cli
 from vpg_perception.calibration import pose_difference
 from vpg_perception.cell_config import load_cell_config, pose_to_matrix
 from vpg_sim_bridge.test_cases import upstream_test_cases

@@ -60,3 +60,15 @@ def test_a_file_without_the_expected_layout_is_left_alone(tmp_path, text, messag
         write_calibration(path, POSE, 1.0)
     assert path.read_text() == text
     assert not (tmp_path / "cell.yaml.bak").exists()
+
+
+def test_a_pose_next_to_a_rounding_boundary_reads_back():
+    # qx and qy are just under a 6-place boundary: written at 8 places they round up (0.99904950,
+    # 0.01000050), so comparing both sides rounded to 6 places again disagreed on the last digit.
+    pose = [-0.49, 0.012, 0.705, 0.99904949999, 0.01000049999, -0.02, 0.003]
+    text = "/**:\n  ros__parameters:\n    camera_pose: [0, 0, 1, 1, 0, 0, 0]\n    depth_scale: 1.0\n"
+    new = update_calibration_text(text, pose, 1.00000049999)
+    shared = yaml.safe_load(new)["/**"]["ros__parameters"]
+    assert shared["camera_pose"][3:5] == [0.9990495, 0.0100005]
+    assert shared["camera_pose"] == pytest.approx(pose, abs=5e-9)
+    assert shared["depth_scale"] == 1.0

@@ -110,6 +110,47 @@ def test_executor_node_in_the_sim_graph(graph, rclpy_node, node_processes, tmp_p
     check_bag(bag_path, expected_transitions=len(transitions))
 
 
+def test_node_defaults_are_the_sim_cell_values():
+    from vpg_executor.executor_node import node_defaults
+
+    params = read_node_parameters(CONFIG / "sim_cell.yaml", "executor_node")
+    params.pop("use_sim_time")
+    defaults = node_defaults()
+    assert {name: defaults[name] for name in params} == params
+
+
+def node_parameters(rclpy_node, node_name, names):
+    from rclpy.parameter import parameter_value_to_python
+    from rclpy.parameter_client import AsyncParameterClient
+
+    client = AsyncParameterClient(rclpy_node, node_name)
+    assert client.wait_for_services(timeout_sec=60.0), f"{node_name} offers no parameter services"
+    answer = wait_for_future(rclpy_node, client.get_parameters(list(names)), timeout_s=20.0)
+    return {name: parameter_value_to_python(value) for name, value in zip(names, answer.values)}
+
+
+def test_on_the_real_cell_the_geometry_and_jaw_are_the_real_ones(node_processes, rclpy_node, tmp_path):
+    # real_cell.yaml as the graph passes it, and no sim_cell.yaml to be found (VPG_CONFIG_DIR
+    # without one, started outside the repository): reading the sim config would fail the node.
+    import shutil
+    from conftest import node_env
+
+    config = tmp_path / "config"
+    config.mkdir()
+    shutil.copy(CONFIG / "real_cell.yaml", config / "real_cell.yaml")
+    proc = node_processes.start(node_processes.executable("executor_node"), "--ros-args",
+                                "--params-file", config / "real_cell.yaml", env=node_env(VPG_CONFIG_DIR=config),
+                                cwd=tmp_path)
+    names = ["gripper_open_width_m", "grasp_depth_m", "workspace", "table_height", "speed_scaling", "use_sim_time"]
+    values = node_parameters(rclpy_node, "executor_node", names)
+    assert proc.poll() is None, proc.stdout.read()
+    assert values == {"gripper_open_width_m": 0.1, "grasp_depth_m": 0.04,
+                      "workspace": [0.3, 0.748, -0.224, 0.224, -0.255, -0.1], "table_height": -0.255,
+                      "speed_scaling": 0.5, "use_sim_time": False}
+    node_processes.stop_all()
+    assert "executor ready (autonomous=False, speed x0.5)" in proc.stdout.read()
+
+
 def check_bag(path: pathlib.Path, expected_transitions: int):
     from mcap_ros2.reader import read_ros2_messages
     from rosbags.highlevel import AnyReader

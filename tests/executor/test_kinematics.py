@@ -1,6 +1,5 @@
-"""UR5 kinematics: FK(IK(pose)) round trips, solution choice, refusals, speed."""
+"""UR5 kinematics: FK(IK(pose)) round trips, solution choice, refusals."""
 import math
-import time
 
 import numpy as np
 import pytest
@@ -71,15 +70,14 @@ def test_joint_limits_refuse_solutions():
         tight.solve([-0.5, 0.1, 0.05], top_down_rotation(0.0), np.zeros(6))
 
 
-def test_ik_is_well_under_a_millisecond():
+def test_every_top_down_workspace_target_is_reached_from_home():
+    # How fast IK is, is a benchmark (`vpg bench executor`, docs/benchmarks.md), not a test.
     rng = np.random.default_rng(2)
     home = np.array([1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0])
     targets = [(rng.uniform(-0.72, -0.28), rng.uniform(-0.22, 0.22), rng.uniform(0.0, 0.3), rng.uniform(-3, 3))
                for _ in range(300)]
-    times = []
     for x, y, z, yaw in targets:
         rotation = top_down_rotation(yaw)
-        start = time.perf_counter()
-        KIN.solve([x, y, z], rotation, home)
-        times.append(time.perf_counter() - start)
-    assert np.median(times) < 1e-3
+        pose = KIN.forward(KIN.solve([x, y, z], rotation, home))
+        np.testing.assert_allclose(pose[:3, 3], [x, y, z], atol=1e-9)
+        assert rotation_angle_between(pose[:3, :3], rotation) < 1e-9

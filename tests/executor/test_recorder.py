@@ -5,7 +5,6 @@ import pathlib
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -86,11 +85,13 @@ def test_overload_drops_and_counts(tmp_path):
     assert stats.written["/joint_states"] + stats.dropped["/joint_states"] == 200
 
 
+# Writes 200 messages, waits until all 200 can be read back from the file (a flush, the event the
+# test needs before its SIGKILL), says so, and goes on writing at about 1 kHz until killed.
 KILLED_WRITER = """
 import sys, time
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
-from vpg_executor.recorder import McapRecorder
+from vpg_executor.recorder import McapRecorder, read_messages
 recorder = McapRecorder(sys.argv[1], flush_interval_s=0.1)
 recorder.add_topic('/joint_states', 'sensor_msgs/msg/JointState')
 i = 0
@@ -98,8 +99,11 @@ while True:
     recorder.write('/joint_states', serialize_message(JointState(name=['a'], position=[float(i)])))
     i += 1
     if i == 200:
-        time.sleep(0.5)
-        print('flushed', flush=True)
+        deadline = time.monotonic() + 30.0
+        while sum(1 for _ in read_messages(sys.argv[1])) < 200 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        readable = sum(1 for _ in read_messages(sys.argv[1]))
+        print('flushed' if readable >= 200 else f'only {readable} of 200 messages readable after 30 s', flush=True)
     time.sleep(0.001)
 """
 

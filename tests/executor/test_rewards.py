@@ -42,7 +42,7 @@ def test_grasp_success_from_width():
 
 def test_transition_record():
     before, after = heightmaps(500, 0.04)
-    t = rewards.make_transition("push", 10, 20, 3, 0.39, False, 0.0, before, after, 1.5, 2.5)
+    t = rewards.score_primitive("push", 10, 20, 3, 0.39, False, 0.0, before, after, 1.5, 2.5)
     assert (t.reward, t.change_detected, t.changed_cells, t.gripper_width_m) == (0.5, True, 500, 0.0)
     assert (t.pixel_row, t.pixel_col, t.rotation_index, t.heightmap_after_stamp_s) == (10, 20, 3, 2.5)
     with pytest.raises(ValueError, match="differ in shape"):

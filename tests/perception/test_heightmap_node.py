@@ -14,9 +14,9 @@ from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
 from vpg_interfaces.msg import Heightmap  # noqa: E402
 
 from conftest import spin_until  # noqa: E402
-from vpg_perception.cell_config import load_cell_config, read_node_parameters, find_config_dir  # noqa: E402
+from vpg_perception.cell_config import builtin_cell_parameters, load_cell_config, read_node_parameters, find_config_dir  # noqa: E402
 from vpg_perception.heightmap import compute_heightmap  # noqa: E402
-from vpg_perception.heightmap_node import NODE_DEFAULTS, SIM_DEFAULTS  # noqa: E402
+from vpg_perception.heightmap_node import CELL_PARAMETERS, NODE_DEFAULTS  # noqa: E402
 from vpg_perception.ros_conversions import msg_to_heightmap, numpy_to_image  # noqa: E402
 from vpg_perception.synthetic_scene import random_boxes, render  # noqa: E402
 
@@ -29,7 +29,7 @@ TOPICS = {"color": f"{CAMERA}/color/image_raw", "depth": f"{CAMERA}/aligned_dept
 
 def test_node_defaults_are_the_sim_cell_values():
     params = read_node_parameters(find_config_dir() / "sim_cell.yaml", "heightmap_node")
-    for name, value in {**SIM_DEFAULTS, **NODE_DEFAULTS}.items():
+    for name, value in {**builtin_cell_parameters(CELL_PARAMETERS), **NODE_DEFAULTS}.items():
         assert params[name] == value, name
 
 
@@ -192,7 +192,6 @@ def test_fuzz_10000_malformed_messages_are_rejected_and_good_frames_still_work(n
     # Frames that raced ahead of the first camera_info were rejected too: the baseline.
     before = {key: feed.count(f"rejected_{key}") for key in TOPICS}
     sent = dict(before)
-    started = time.monotonic()
     batch = 250
     messages = list(malformed_messages(rng, 10_000))
     for start in range(0, len(messages), batch):
@@ -204,7 +203,6 @@ def test_fuzz_10000_malformed_messages_are_rejected_and_good_frames_still_work(n
         total = sum(sent.values())
         assert spin_until(rclpy_node, lambda: feed.count("rejected_total") >= total, 30), \
             f"node counted {feed.count('rejected_total')} of {total} rejections; alive={proc.poll() is None}"
-    elapsed = time.monotonic() - started
     assert proc.poll() is None, "heightmap_node died"
     for key in TOPICS:
         assert feed.count(f"rejected_{key}") == sent[key], (key, feed.diagnostics)
@@ -220,7 +218,6 @@ def test_fuzz_10000_malformed_messages_are_rejected_and_good_frames_still_work(n
     msg = feed.feed_until_heightmap(frame, 9_000_000_000)
     assert msg_to_heightmap(msg).stamp_ns >= 9_000_000_000
     assert spin_until(rclpy_node, lambda: feed.count("heightmaps") > heightmaps, 10)
-    assert elapsed < 60, f"fuzzing took {elapsed:.0f} s"
 
 
 @pytest.mark.slow

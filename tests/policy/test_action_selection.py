@@ -12,8 +12,10 @@ from vpg_policy.action_selection import object_mask, q_map_heat_image, select_ac
 from vpg_policy.grasp_check import JawGeometry, grasp_may_take_two
 from vpg_policy.config import PolicyConfig
 from vpg_policy.networks import build_network, heightmap_tensor
-from vpg_policy.records import GRASP, PUSH
+from vpg_perception.task import Primitive
 from vpg_policy.rotation import padded_size, rotate_input, rotation_angles, unrotate_maps
+
+PUSH, GRASP = Primitive.PUSH, Primitive.GRASP
 
 CELL = load_cell_config()
 WS, RES = CELL.workspace, CELL.heightmap_resolution

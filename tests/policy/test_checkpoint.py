@@ -10,8 +10,11 @@ import torch
 from vpg_policy.synthetic import block_scene, empty_scene
 from vpg_policy.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from vpg_policy.config import PolicyConfig
-from vpg_policy.records import GRASP, PUSH, Transition
+from vpg_perception.task import Primitive
+from vpg_policy.records import Transition
 from vpg_policy.trainer import Trainer
+
+PUSH, GRASP = Primitive.PUSH, Primitive.GRASP
 
 
 def steps(trainer, n, seed=0):

@@ -7,7 +7,9 @@ from vpg_executor import primitives
 from vpg_perception.cell_config import load_cell_config
 from vpg_policy.action_selection import select_action
 from vpg_policy.grasp_check import JawGeometry, count_colours, grasp_may_take_two, single_object_depth
-from vpg_policy.records import GRASP
+from vpg_perception.task import Primitive
+
+PUSH, GRASP = Primitive.PUSH, Primitive.GRASP
 
 CELL = load_cell_config()
 WS, RES = CELL.workspace, CELL.heightmap_resolution

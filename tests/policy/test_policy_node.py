@@ -131,3 +131,46 @@ def test_training_from_transition_stamps_and_reset(node_processes, rclpy_node, t
     answer = wait_for_future(rclpy_node, reset.call_async(Trigger.Request()), timeout_s=30.0)
     assert answer.success and "initial" in answer.message
     assert proc.poll() is None
+
+
+def node_parameters(rclpy_node, node_name, names):
+    from rclpy.parameter import parameter_value_to_python
+    from rclpy.parameter_client import AsyncParameterClient
+
+    client = AsyncParameterClient(rclpy_node, node_name)
+    assert client.wait_for_services(timeout_sec=60.0), f"{node_name} offers no parameter services"
+    answer = wait_for_future(rclpy_node, client.get_parameters(list(names)), timeout_s=20.0)
+    return {name: parameter_value_to_python(value) for name, value in zip(names, answer.values)}
+
+
+def test_on_the_real_cell_the_jaw_is_the_real_executors(node_processes, rclpy_node, tmp_path):
+    # The graph's parameters for the real cell, and no sim_cell.yaml to be found (VPG_CONFIG_DIR
+    # without one, started outside the repository): reading the sim config would fail the node.
+    import shutil
+    from conftest import CONFIG, node_env
+
+    config = tmp_path / "config"
+    config.mkdir()
+    for name in ("real_cell.yaml", "policy.yaml"):
+        shutil.copy(CONFIG / name, config / name)
+    # A checkpoint's jaw setting, as `vpg evaluate` passes it (a node section, given last), still wins.
+    overrides = tmp_path / "policy_node.overrides.yaml"
+    overrides.write_text("policy_node:\n  ros__parameters:\n    weights: ''\n    jaw_pad_width_m: 0.02\n")
+    proc = node_processes.start(node_processes.executable("policy_node"), "--ros-args",
+                                "--params-file", config / "real_cell.yaml", "--params-file", config / "policy.yaml",
+                                "--params-file", overrides, env=node_env(VPG_CONFIG_DIR=config), cwd=tmp_path)
+    names = ["jaw_opening_m", "jaw_grasp_depth_m", "jaw_pad_width_m", "gripper_open_width_m", "workspace"]
+    values = node_parameters(rclpy_node, "policy_node", names)
+    assert proc.poll() is None, proc.stdout.read()
+    assert values["jaw_opening_m"] == values["gripper_open_width_m"] == 0.1
+    assert values["jaw_grasp_depth_m"] == 0.04 and values["jaw_pad_width_m"] == 0.02
+    assert values["workspace"] == [0.3, 0.748, -0.224, 0.224, -0.255, -0.1]
+    # And the grasp check uses them: the node logs its PolicyConfig's jaw at start-up.
+    node_processes.stop_all()
+    assert "jaw opening 0.1 m, pad 0.02 m, depth 0.04 m" in proc.stdout.read()
+
+
+def test_bare_node_has_the_sim_cell_jaw(node_processes, rclpy_node):
+    start_policy(node_processes, "weights:=''")
+    values = node_parameters(rclpy_node, "policy_node", ["jaw_opening_m", "jaw_grasp_depth_m", "jaw_pad_width_m"])
+    assert values == {"jaw_opening_m": 0.08, "jaw_grasp_depth_m": 0.03, "jaw_pad_width_m": 0.03}

@@ -4,8 +4,11 @@ import numpy as np
 import pytest
 
 from vpg_policy.synthetic import block_scene
-from vpg_policy.records import GRASP, PUSH, Transition
+from vpg_perception.task import Primitive
+from vpg_policy.records import Transition
 from vpg_policy.replay import ReplayBuffer
+
+PUSH, GRASP = Primitive.PUSH, Primitive.GRASP
 
 
 def make(primitive, reward, row, scene):

@@ -6,8 +6,11 @@ import torch
 
 from vpg_policy.synthetic import block_scene, empty_scene
 from vpg_policy.config import PolicyConfig
-from vpg_policy.records import GRASP, PUSH, Transition
+from vpg_perception.task import Primitive
+from vpg_policy.records import Transition
 from vpg_policy.trainer import Trainer, immediate_reward, pixel_huber_loss
+
+PUSH, GRASP = Primitive.PUSH, Primitive.GRASP
 
 
 def transition(primitive, success=False, change=False, rotation=3, row=100, col=120, seed=0):

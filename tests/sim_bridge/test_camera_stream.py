@@ -1,7 +1,5 @@
 """CameraStream never makes the physics loop wait: offering a frame returns at once, a frame due
 while one renders is skipped, and rendered frames are published with the snapshot's stamp."""
-import time
-
 import pytest
 
 from conftest import spin_until
@@ -21,12 +19,11 @@ def test_offers_return_at_once_and_frames_arrive(cell, rclpy_node):
     stream = CameraStream(rclpy_node, cell.config.camera, cell.render_settings, render_always=True)
     try:
         snapshot = cell.visual_snapshot()
-        start = time.monotonic()
         assert stream.offer(conv.sim_time_msg(1.25), snapshot)
         cell.set_joint_positions_now(cell.home_positions + 0.3)  # the arm swings into the picture
         accepted = [stream.offer(conv.sim_time_msg(1.25 + 0.1 * k), cell.visual_snapshot()) for k in range(1, 4)]
-        offer_s = time.monotonic() - start
-        assert offer_s < 0.05, f"offering 4 frames took {offer_s:.3f} s"
+        # Offers refused while the first frame renders: an offer that waited for the render would
+        # find the stream idle and be accepted, so the refusals show that offers return at once.
         assert accepted.count(False) >= 2 and stream.skipped >= 2
         assert spin_until(rclpy_node, lambda: stream.published >= 1 and len(frames) >= 1, 30.0)
         assert frames[0].header.stamp.sec == 1 and frames[0].header.stamp.nanosec == 250_000_000

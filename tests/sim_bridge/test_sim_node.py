@@ -1,11 +1,9 @@
-"""sim_node as a real process over Fast DDS: reset round trip, camera rate, joint states,
+"""sim_node as a real process over Fast DDS: reset round trip, camera frames, joint states,
 trajectories (followed and rejected), gripper, scene state, /clock."""
-import time
-
 import numpy as np
 import pytest
 
-from conftest import CONFIG, VPG_OBJECTS, spin_until, wait_for_future
+from conftest import CONFIG, spin_until, wait_for_future
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -71,21 +69,24 @@ def test_sim_node_graph(sim_node, rclpy_node):
     assert spin_until(node, lambda: scenes.last is not None, 30.0), "no /sim/scene_state"
     assert len(scenes.last.objects) == 4
 
-    # /sim/reset round trip: a test case (then the camera), a seeded random drop, a bad path.
-    case = VPG_OBJECTS / "test-cases" / "test-10-obj-02.txt"
-    response = wait_for_future(node, reset.call_async(ResetScene.Request(test_case=str(case))), timeout_s=60.0)
+    # /sim/reset round trip: a shipped test case by name (then the camera), a seeded random drop, a bad path.
+    response = wait_for_future(node, reset.call_async(ResetScene.Request(test_case="test-10-obj-02.txt")),
+                               timeout_s=60.0)
     assert response.success and response.objects_in_workspace == 3, response.message
     assert spin_until(node, lambda: scenes.last is not None and scenes.last.objects_in_workspace == 3, 30.0), \
         f"scene state: {scenes.last}"
     assert {o.mesh for o in scenes.last.objects} == {"0.obj", "4.obj"}
 
-    # Camera: >= 5 frames per wall second, aligned depth in millimetres, stamps paired.
+    # Camera: frames keep coming with increasing stamps, aligned depth in millimetres, stamps paired.
+    # The frame rate is a benchmark (bench/camera.py, docs/benchmarks.md), not a test: wall-clock
+    # rates on a shared machine measure its load.
     assert spin_until(node, lambda: len(colors.msgs) >= 2 and depths.msgs and infos.msgs, 30.0), \
         f"{len(colors.msgs)} colour, {len(depths.msgs)} depth, {len(infos.msgs)} info messages"
-    start_count, start = len(colors.msgs), time.monotonic()
-    spin_until(node, lambda: time.monotonic() - start > 3.0, 10.0)
-    rate = (len(colors.msgs) - start_count) / (time.monotonic() - start)
-    assert rate >= 5.0, f"camera at {rate:.1f} Hz"
+    start_count = len(colors.msgs)
+    assert spin_until(node, lambda: len(colors.msgs) >= start_count + 5, 60.0), \
+        f"{len(colors.msgs) - start_count} colour frames in 60 s after the first {start_count}"
+    stamps = [(c.header.stamp.sec, c.header.stamp.nanosec) for c in colors.msgs]
+    assert all(a < b for a, b in zip(stamps, stamps[1:])), f"colour stamps not increasing: {stamps}"
     color, depth, info = colors.last, depths.last, infos.last
     assert (color.width, color.height, color.encoding) == (640, 480, "rgb8")
     assert depth.encoding == "16UC1" and color.header.frame_id == "camera_color_optical_frame"

@@ -12,7 +12,7 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironment
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from vpg_bringup.graph_file import load_graph, resolve_graph_path
+from vpg_bringup.graph.graph_file import load_graph, resolve_graph_path
 
 
 def nodes_of_graph(context):

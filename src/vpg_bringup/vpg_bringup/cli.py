@@ -11,14 +11,14 @@ import sys
 
 # command words -> (module, summary)
 COMMANDS: dict[tuple[str, ...], tuple[str, str]] = {
-    ("launch",): ("vpg_bringup.launcher", "start the node graph (sim or real), each node its own process"),
+    ("launch",): ("vpg_bringup.graph.launcher", "start the node graph (sim or real), each node its own process"),
     ("demo",): ("vpg_bringup.demo", "the README demo: graph + shipped policy on test cases and a random scene"),
     ("train",): ("vpg_bringup.train_cli", "train a policy in the simulated cell or offline from bags"),
     ("evaluate",): ("vpg_bringup.evaluate_cli", "test runs with the paper's metrics, JSON + Markdown + plot"),
     ("bench", "perception"): ("vpg_perception.bench", "heightmap speed against a straight port of the original"),
     ("bench", "policy"): ("vpg_policy.bench", "select_action latency and training step time"),
     ("bench", "executor"): ("vpg_executor.bench", "UR5 IK/FK and trajectory planning speed"),
-    ("calibrate",): ("vpg_bringup.calibrate_cli", "camera pose in the robot frame from a checkerboard on the tool"),
+    ("calibrate",): ("vpg_bringup.calibration.cli", "camera pose in the robot frame from a checkerboard on the tool"),
     ("bag", "info"): ("vpg_executor.bag_cli", "topics, message counts and duration of a recorded bag"),
 }
 

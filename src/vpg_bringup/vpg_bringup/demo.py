@@ -12,7 +12,7 @@ import json
 import pathlib
 import sys
 
-from vpg_bringup.episode import markdown_table, scenario_metrics
+from vpg_bringup import evaluation
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -31,36 +31,31 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from vpg_bringup.evaluate_cli import default_test_case_dir, evaluate_scenarios, policy_params, write_reports
-    from vpg_bringup.graph_client import GraphClient, GraphUnavailable
-    from vpg_bringup.graph_process import launched_graph
+    from vpg_bringup.evaluate_cli import graph_backend
+    from vpg_bringup.graph.client import GraphUnavailable
+    from vpg_bringup.policy_settings import default_weights
     from vpg_perception.cell_config import find_config_dir
 
     record = args.record or f"demo-{datetime.datetime.now():%Y%m%d-%H%M%S}"
-    cases = sorted(default_test_case_dir().glob("*.txt"))[: args.cases]
-    scenarios = [(p.stem, 0, str(p)) for p in cases]
+    cases = sorted(evaluation.test_case_dir().glob("*.txt"))[: args.cases]
+    scenarios = [evaluation.Scenario(p.stem, 0, str(p)) for p in cases]
     if args.random:
-        scenarios.append((f"random-{args.random}", args.random, ""))
+        scenarios.append(evaluation.Scenario(f"random-{args.random}", args.random, ""))
     args.out.mkdir(parents=True, exist_ok=True)
     args.graph_log.parent.mkdir(parents=True, exist_ok=True)
     print(f"vpg demo: starting the simulated graph (node logs: {args.graph_log}), recording bags/{record}.mcap",
           file=sys.stderr, flush=True)
     with open(args.graph_log, "w") as log_stream:
         try:
-            with launched_graph("sim", params=policy_params(argparse.Namespace(weights=None, method="vpg")),
-                                record=record, log_stream=log_stream):
-                client = GraphClient()
-                try:
-                    client.wait_for_graph(timeout_s=180)
-                    records = evaluate_scenarios(client, scenarios, runs=1, seed=args.seed, max_no_change=10)
-                finally:
-                    client.close()
+            with graph_backend(default_weights("vpg"), "vpg", record=record, log_stream=log_stream,
+                               wait_s=180) as (cell, agent):
+                records = evaluation.evaluate(cell, agent, scenarios, runs=1, seed=args.seed, max_no_change=10)
         except (GraphUnavailable, RuntimeError) as error:
             print(f"vpg demo: {error} (node output in {args.graph_log})", file=sys.stderr)
             return 1
-    summary = write_reports(args.out, "vpg", records, {"weights": "shipped default", "seed": args.seed,
-                                                      "runs_per_scenario": 1, "bag": f"bags/{record}.mcap"})
-    print(markdown_table(("vpg", scenario_metrics(n, r)) for n, r in records.items()))
+    summary = evaluation.write_reports(args.out, "vpg", records, {
+        "weights": "shipped default", "seed": args.seed, "runs_per_scenario": 1, "bag": f"bags/{record}.mcap"})
+    print(evaluation.markdown_table(("vpg", evaluation.scenario_metrics(n, r)) for n, r in records.items()))
     bag = find_config_dir().parent / "bags" / f"{record}.mcap"
     if bag.exists():
         from vpg_bringup.cli import main as vpg

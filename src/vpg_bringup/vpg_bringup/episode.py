@@ -1,31 +1,75 @@
-"""One test or training run of clearing the table, and the paper's metrics over many runs.
-
-The rules follow the original VPG code (main.py / evaluate.py):
+"""One clearing-the-table run, written once for every backend: a ``Cell`` (reset / observe / step)
+and an ``Agent`` (choose / learn), with the run-ending rule of the original VPG code (main.py):
 - a run ends when the workspace is clear, or fails after more than ``max_no_change`` consecutive
   actions that changed nothing (10 in the original), or at a safety cap of actions;
-- a run is complete when its successful grasps reach the scene's object count N;
-- completion = complete runs / runs; grasp success = mean over complete runs of
-  successes / grasp attempts; action efficiency = mean over complete runs of N / actions.
+- a run is complete when its successful grasps reach the scene's object count N.
+
+The backends: ``graph.backend`` (GraphCell / GraphAgent over a running node graph) and
+``inprocess`` (InProcessCell / InProcessPolicy, the same libraries in one process).
 """
 from __future__ import annotations
 
 import dataclasses
-from typing import Iterable
+import logging
+import time
+from typing import Any, Callable, Optional, Protocol
 
-PUSH, GRASP = 0, 1
+from vpg_perception.task import Primitive
+
+LOG = logging.getLogger(__name__)
 
 
 @dataclasses.dataclass
-class StepOutcome:
-    primitive: int
+class EpisodeStep:
+    """What one executed action did, as a run counts it. ``ok`` False (with ``message``) when the
+    primitive was refused or failed; ``objects_left`` None when the cell cannot tell (a real cell).
+    In-process steps also carry the heightmaps (``before``/``after``) and the executor's ``score``."""
+
+    primitive: Primitive
     grasp_success: bool
     change_detected: bool
     reward: float
-    objects_left: int | None = None
-    explored: bool = False
-    q_value: float = 0.0
+    objects_left: Optional[int] = None
     ok: bool = True
     message: str = ""
+    gripper_width_m: float = 0.0
+    before: Any = None
+    after: Any = None
+    score: Any = None
+
+
+class Decision(Protocol):
+    """An agent's choice (vpg_policy.records.ActionChoice has these fields; so does GraphDecision)."""
+
+    primitive: int
+    row: int
+    col: int
+    rotation: int
+    angle_rad: float
+    explored: bool
+    q_value: float
+
+
+class Cell(Protocol):
+    def reset(self, num_objects: int, test_case: str, seed: int) -> int:
+        """New scene (seeded random drop of ``num_objects``, or a test-case file); objects in the workspace."""
+
+    def observe(self) -> Any:
+        """What the agent decides on (a heightmap, or the stamp a fresh one must be newer than)."""
+
+    def step(self, decision: Decision) -> EpisodeStep:
+        """Execute ``decision`` and report what it did."""
+
+
+class Agent(Protocol):
+    def reset_weights(self) -> None:
+        """Back to the tested checkpoint (the testing protocol resets before every run)."""
+
+    def choose(self, observation: Any, explore: bool) -> Decision:
+        ...
+
+    def learn(self, step: EpisodeStep, decision: Decision) -> None:
+        """Train on the executed step (a no-op where the learner is elsewhere, e.g. policy_node)."""
 
 
 @dataclasses.dataclass
@@ -54,19 +98,19 @@ class RunRecord:
 
 
 class EpisodeTracker:
-    """Feeds step outcomes into a RunRecord and says when the run is over."""
+    """Feeds steps into a RunRecord and says when the run is over."""
 
     def __init__(self, record: RunRecord, max_no_change: int = 10, max_actions: int | None = None):
         self.record = record
         self.max_no_change = max_no_change
         self.max_actions = max_actions if max_actions is not None else 5 * max(record.num_objects, 1) + 10
 
-    def add(self, step: StepOutcome) -> None:
+    def add(self, step: EpisodeStep) -> None:
         record = self.record
         if not step.ok:
             record.failed_actions += 1
         record.actions += 1
-        if step.primitive == GRASP:
+        if step.primitive == Primitive.GRASP:
             record.grasp_attempts += 1
             record.grasp_successes += int(step.grasp_success)
         else:
@@ -90,45 +134,29 @@ class EpisodeTracker:
         return False
 
 
-@dataclasses.dataclass
-class ScenarioMetrics:
-    scenario: str
-    runs: int
-    complete_runs: int
-    completion: float
-    grasp_success: float
-    action_efficiency: float
-    grasp_attempts: int
-    grasp_successes: int
-    actions: int
-
-    def as_dict(self) -> dict:
-        return dataclasses.asdict(self)
+OnStep = Callable[[RunRecord, EpisodeStep, Decision], None]
 
 
-def scenario_metrics(scenario: str, records: Iterable[RunRecord]) -> ScenarioMetrics:
-    """The paper's three metrics, in percent, over the runs of one scenario."""
-    records = list(records)
-    complete = [r for r in records if r.complete]
-    grasp_rates = [r.grasp_successes / r.grasp_attempts for r in complete if r.grasp_attempts]
-    efficiencies = [r.num_objects / r.actions for r in complete if r.actions]
-    return ScenarioMetrics(
-        scenario=scenario,
-        runs=len(records),
-        complete_runs=len(complete),
-        completion=100.0 * len(complete) / len(records) if records else 0.0,
-        grasp_success=100.0 * sum(grasp_rates) / len(grasp_rates) if grasp_rates else 0.0,
-        action_efficiency=100.0 * sum(efficiencies) / len(efficiencies) if efficiencies else 0.0,
-        grasp_attempts=sum(r.grasp_attempts for r in records),
-        grasp_successes=sum(r.grasp_successes for r in records),
-        actions=sum(r.actions for r in records),
-    )
-
-
-def markdown_table(rows: Iterable[tuple[str, ScenarioMetrics]]) -> str:
-    lines = ["| method | scenario | runs | completion % | grasp success % | action efficiency % |",
-             "|---|---|---:|---:|---:|---:|"]
-    for method, m in rows:
-        lines.append(f"| {method} | {m.scenario} | {m.runs} | {m.completion:.1f} | {m.grasp_success:.1f} | "
-                     f"{m.action_efficiency:.1f} |")
-    return "\n".join(lines)
+def run_episode(cell: Cell, agent: Agent, scenario: str, num_objects: int, test_case: str, seed: int,
+                explore: bool, train: bool, reset_weights: bool, max_no_change: int = 10,
+                max_actions: int | None = None, on_step: OnStep | None = None) -> RunRecord:
+    """Testing (explore=False, train=False, reset_weights=True) or training (explore=True,
+    train=True) run of one scene. ``on_step(record, step, decision)`` after each action."""
+    started = time.monotonic()
+    if reset_weights:
+        agent.reset_weights()
+    n = cell.reset(num_objects, test_case, seed)
+    record = RunRecord(scenario=scenario, seed=seed, num_objects=n, objects_left=n)
+    tracker = EpisodeTracker(record, max_no_change=max_no_change, max_actions=max_actions)
+    while not tracker.done():
+        decision = agent.choose(cell.observe(), explore)
+        step = cell.step(decision)
+        if train:
+            agent.learn(step, decision)
+        tracker.add(step)
+        if on_step is not None:
+            on_step(record, step, decision)
+        if not step.ok:
+            LOG.warning("%s seed %d: action %d failed: %s", scenario, seed, record.actions, step.message)
+    record.wall_time_s = time.monotonic() - started
+    return record

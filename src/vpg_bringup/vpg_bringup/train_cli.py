@@ -1,21 +1,23 @@
-"""``vpg train``: self-supervised training in the simulated cell through the node graph.
+"""``vpg train``: self-supervised training in the simulated cell, through the node graph (default),
+with the same libraries in this process (--inprocess, faster), or offline from MCAP bags (--bags).
 
-Runs the paper's protocol: scenes of 10 random objects, epsilon-greedy actions from policy_node in
-training mode (it learns online from /vpg/transitions and saves checkpoints), a new scene when the
-table is clear or after more than 10 actions without change. Writes a JSON-lines log
-(train_log.jsonl), a plot like the paper's Fig. 4 (train_curve.png) and resumes after Ctrl-C from
-the log and the policy's latest checkpoint.
+Runs the paper's protocol (vpg_bringup.training): scenes of 10 random objects, epsilon-greedy
+actions, learning after every action, a new scene when the table is clear or after more than 10
+actions without change. Writes a JSON-lines log (train_log.jsonl, one row schema for both paths),
+a plot like the paper's Fig. 4 (train_curve.png) and checkpoints under <out>/checkpoints; a second
+call with the same --out resumes: in-process from latest.pt (the log is cut back to it), through
+the graph from the log (policy_node resumes its own latest.pt).
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import pathlib
-import signal
 import sys
-import time
 
-METHODS = ("vpg", "grasping-only", "reactive")
+from vpg_bringup import training
+from vpg_bringup.policy_settings import METHODS
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -30,9 +32,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--graph-log", type=pathlib.Path, help="write the nodes' output to this file")
     parser.add_argument("--inprocess", action="store_true",
                         help="run the same libraries in this process instead of through the node graph (faster)")
-    parser.add_argument("--minutes", type=float, help="--inprocess: stop (and save) after this wall-clock time")
+    parser.add_argument("--minutes", type=float, help="stop (and save) after this wall-clock time")
     parser.add_argument("--checkpoint-every", type=int, default=100,
-                        help="--inprocess: save <out>/checkpoints/latest.pt every this many iterations")
+                        help="--inprocess: save <out>/checkpoints/latest.pt every this many iterations "
+                             "(through the graph policy_node saves every save_interval)")
     parser.add_argument("--threads", type=int, default=2, help="--inprocess/--bags: torch CPU threads")
     parser.add_argument("--learning-rate", type=float, help="--inprocess/--bags: override config/policy.yaml")
     parser.add_argument("--object-mask", action=argparse.BooleanOptionalAction, default=None,
@@ -48,121 +51,111 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def read_log(path: pathlib.Path) -> list[dict]:
-    if not path.exists():
-        return []
-    rows = []
-    for line in path.read_text().splitlines():
-        try:
-            rows.append(json.loads(line))
-        except json.JSONDecodeError:
-            break  # a line cut by a kill: everything before it is good
-    return rows
+@contextlib.contextmanager
+def inprocess_backend(args, run: training.TrainingRun, log_path: pathlib.Path):
+    """(cell, agent, recorder) in this process; resumes from <out>/checkpoints/latest.pt."""
+    from vpg_bringup.inprocess.cell import InProcessCell
+    from vpg_bringup.inprocess.policy import InProcessPolicy
+    from vpg_bringup.policy_settings import make_policy_config, repo_root
+    latest = args.out / "checkpoints" / "latest.pt"
+    overrides = {"device": "cpu", "num_threads": args.threads}
+    if args.learning_rate is not None:
+        overrides["learning_rate"] = args.learning_rate
+    if args.object_mask is not None:
+        overrides["use_object_mask"] = args.object_mask
+    config = make_policy_config(args.method, args.seed, overrides)
+    resume = latest.is_file()
+    agent = InProcessPolicy(config, checkpoint_dir=latest.parent, resume=resume)
+    run.iteration = agent.trainer.iteration
+    rows = training.cut_log(log_path, run.iteration) if resume else []
+    if not resume and log_path.exists():
+        log_path.unlink()
+    _resume_from(rows, run, f"{latest}" if resume else "")
+    (args.out / "train_config.json").write_text(json.dumps(
+        {"method": args.method, "objects": args.objects, "seed": args.seed, "iterations": args.iterations,
+         "path": "inprocess", "policy": config.as_dict()}, indent=2))
+    recorder = None
+    if args.record:
+        from vpg_bringup.inprocess.recording import InProcessRecorder
+        bag = repo_root() / "bags" / f"{args.record}.mcap"
+        if bag.exists():
+            bag = bag.with_name(f"{args.record}_from{run.iteration}.mcap")
+        recorder = InProcessRecorder(bag)
+        print(f"vpg train: recording /vpg/heightmap and /vpg/transitions to {bag}", file=sys.stderr)
+    try:
+        with InProcessCell() as cell:
+            yield cell, agent, recorder
+    finally:
+        if recorder is not None:
+            recorder.close()
+        # The log ends where the checkpoint does, so a resumed run repeats nothing.
+        training.cut_log(log_path, agent.trainer.iteration)
 
 
-def plot_training(rows: list[dict], path: pathlib.Path, window: int = 200) -> None:
-    """Trailing-window grasp success and push-then-grasp success over training steps (Fig. 4)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    grasps = [(r["iteration"], r["grasp_success"]) for r in rows if r["primitive"] == 1]
-    after_push = [(r["iteration"], r["grasp_success"]) for prev, r in zip(rows, rows[1:])
-                  if r["primitive"] == 1 and prev["primitive"] == 0 and prev.get("episode") == r.get("episode")]
-
-    def trailing(points):
-        xs, ys = [], []
-        for i, (it, _) in enumerate(points):
-            recent = [s for jt, s in points[: i + 1] if jt > it - window]
-            xs.append(it)
-            ys.append(100.0 * sum(recent) / len(recent))
-        return xs, ys
-
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for points, label in ((grasps, "grasp success"), (after_push, "push-then-grasp success")):
-        if points:
-            ax.plot(*trailing(points), label=label)
-    ax.set_xlabel("training step")
-    ax.set_ylabel(f"% (trailing {window} steps)")
-    ax.set_ylim(0, 100)
-    ax.legend(loc="lower right")
-    ax.set_title("VPG-ROS training")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-
-
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    if args.bags:
-        from vpg_bringup.offline_train import train_offline
-        return train_offline(args)
-    if args.inprocess:
-        from vpg_bringup.inprocess_train import train_inprocess
-        return train_inprocess(args)
-    from vpg_bringup.graph_client import GraphClient, GraphUnavailable
-    from vpg_bringup.graph_process import launched_graph
-    from vpg_bringup.run_loop import run_episode
-
-    args.out.mkdir(parents=True, exist_ok=True)
-    log_path = args.out / "train_log.jsonl"
-    rows = read_log(log_path)
-    iteration = rows[-1]["iteration"] if rows else 0
-    episode = rows[-1]["episode"] + 1 if rows else 0
-    if iteration >= args.iterations:
-        print(f"vpg train: {log_path} already holds {iteration} iterations (>= --iterations)", file=sys.stderr)
-        plot_training(rows, args.out / "train_curve.png")
-        return 0
-    if rows:
-        print(f"vpg train: resuming at iteration {iteration}, episode {episode}", file=sys.stderr)
+@contextlib.contextmanager
+def graph_backend(args, run: training.TrainingRun, log_path: pathlib.Path):
+    """(cell, agent, None) over a graph started here; policy_node learns from /vpg/transitions and
+    resumes from <out>/checkpoints/latest.pt; the log says where the run was."""
+    from vpg_bringup.graph.backend import GraphAgent, GraphCell
+    from vpg_bringup.graph.client import GraphClient
+    from vpg_bringup.graph.process import launched_graph
+    rows = training.read_log(log_path)
+    run.iteration = rows[-1]["iteration"] if rows else 0
+    if run.iteration >= args.iterations:  # nothing to do: do not start a graph for it
+        yield None, None, None
+        return
+    _resume_from(rows, run, str(log_path) if rows else "")
     # weights= (empty): train from the seeded initial network, not from config/policy.yaml's shipped weights.
     params = [f"policy_node:method={args.method}", "policy_node:training=true", "policy_node:weights=",
               f"policy_node:checkpoint_dir={(args.out / 'checkpoints').resolve()}", "policy_node:resume=true"]
-    stop = {"requested": False}
-    signal.signal(signal.SIGTERM, lambda *_: stop.update(requested=True))
-    started = time.monotonic()
-    first_iteration = iteration
-    log_file = open(log_path, "a")
     graph_log = open(args.graph_log, "w") if args.graph_log else None
-
-    def on_step(record, outcome):
-        nonlocal iteration
-        iteration += 1
-        row = {"iteration": iteration, "episode": episode, "primitive": outcome.primitive,
-               "grasp_success": bool(outcome.grasp_success), "change_detected": bool(outcome.change_detected),
-               "reward": outcome.reward, "explored": bool(outcome.explored), "q_value": outcome.q_value,
-               "ok": outcome.ok, "wall_s": round(time.monotonic() - started, 2)}
-        log_file.write(json.dumps(row) + "\n")
-        log_file.flush()
-        rate = (iteration - first_iteration) / max(time.monotonic() - started, 1e-6)
-        eta = (args.iterations - iteration) / rate if rate > 0 else float("inf")
-        done = iteration / args.iterations
-        bar = "#" * int(30 * done) + "-" * (30 - int(30 * done))
-        print(f"\r[{bar}] {iteration}/{args.iterations} ETA {eta / 60:5.1f} min", end="", file=sys.stderr, flush=True)
-        if iteration >= args.iterations or stop["requested"]:
-            raise KeyboardInterrupt
-
     try:
         with launched_graph("sim", params=params, record=args.record, log_stream=graph_log):
             client = GraphClient()
             try:
                 client.wait_for_graph(timeout_s=180)
-                while iteration < args.iterations:
-                    run_episode(client, "train", args.objects, "", args.seed + episode, explore=True,
-                                reset_weights=False, on_step=on_step)
-                    episode += 1
-            except KeyboardInterrupt:
-                pass
+                yield GraphCell(client), GraphAgent(client), None
             finally:
                 client.close()
+    finally:
+        if graph_log:
+            graph_log.close()
+
+
+def _resume_from(rows: list[dict], run: training.TrainingRun, source: str) -> None:
+    run.episode = rows[-1]["episode"] + 1 if rows else 0
+    run.wall_offset_s = rows[-1]["wall_s"] if rows else 0.0
+    if source:
+        print(f"vpg train: resuming from {source} at iteration {run.iteration}, episode {run.episode}",
+              file=sys.stderr)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.bags:
+        from vpg_bringup.offline.train import train_offline
+        return train_offline(args)
+    from vpg_bringup.graph.client import GraphUnavailable
+    args.out.mkdir(parents=True, exist_ok=True)
+    log_path = args.out / "train_log.jsonl"
+    run = training.TrainingRun(args.iterations, args.objects, args.seed, checkpoint_every=args.checkpoint_every,
+                               minutes=args.minutes)
+    backend = inprocess_backend if args.inprocess else graph_backend
+    reason = ""
+    try:
+        with backend(args, run, log_path) as (cell, agent, recorder):
+            if run.iteration >= args.iterations:
+                print(f"vpg train: {args.out} already holds {run.iteration} iterations (>= --iterations)",
+                      file=sys.stderr)
+            else:
+                _, reason = training.train(cell, agent, run, log_path, recorder)
     except (GraphUnavailable, RuntimeError) as error:
         print(f"\nvpg train: {error}", file=sys.stderr)
         return 1
-    finally:
-        log_file.close()
-        if graph_log:
-            graph_log.close()
-    rows = read_log(log_path)
-    plot_training(rows, args.out / "train_curve.png")
-    print(f"\nvpg train: {iteration} iterations; log {log_path}, curve {args.out / 'train_curve.png'}, "
-          f"checkpoints {args.out / 'checkpoints'}", file=sys.stderr)
+    rows = training.read_log(log_path)
+    training.plot_training(rows, args.out / "train_curve.png")
+    last = rows[-1]["iteration"] if rows else 0
+    if reason:
+        print(f"\nvpg train: stopped ({reason}) at iteration {last}; log {log_path}, curve "
+              f"{args.out / 'train_curve.png'}, checkpoints {args.out / 'checkpoints'}", file=sys.stderr)
     return 0

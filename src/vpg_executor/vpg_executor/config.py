@@ -2,18 +2,18 @@
 
 One dataclass, filled from the ``executor_node`` section (overlaid on the shared ``/**`` section)
 of ``config/sim_cell.yaml`` or ``config/real_cell.yaml``; the node declares the same names as ROS
-parameters with these defaults. Metres, radians, seconds.
+parameters with these defaults. The fields that are shared cell parameters (joints, home, the jaw
+opening and grasp depth) default to the built-in sim cell (vpg_perception.cell_config.BUILTIN_SIM_CELL),
+so there is one copy of them. Metres, radians, seconds.
 """
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any, Mapping
 
 import numpy as np
 
-UR5_JOINT_NAMES = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
-                   "wrist_1_joint", "wrist_2_joint", "wrist_3_joint")
+from vpg_perception.cell_config import BUILTIN_SIM_CELL
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,11 +43,11 @@ class MotionLimits:
 class ExecutorConfig:
     """Everything the executor library needs besides the cell geometry (CellConfig)."""
 
-    joint_names: tuple[str, ...] = UR5_JOINT_NAMES
+    joint_names: tuple[str, ...] = tuple(BUILTIN_SIM_CELL["joint_names"])
     # +- rad per joint (UR5: +-2 pi; the elbow is kept to +-pi to avoid self-collision).
-    joint_position_limits: tuple[float, ...] = (2 * math.pi, 2 * math.pi, math.pi, 2 * math.pi, 2 * math.pi, 2 * math.pi)
+    joint_position_limits: tuple[float, ...] = tuple(BUILTIN_SIM_CELL["joint_position_limits"])
     # UR5 joint speed limit: 180 deg/s.
-    joint_velocity_limit: float = math.pi
+    joint_velocity_limit: float = BUILTIN_SIM_CELL["joint_velocity_limit"]
     # Conservative joint acceleration (the UR5 allows far more; slower is gentler on the objects).
     joint_acceleration_limit: float = 4.0
     joint_jerk_limit: float = 40.0
@@ -58,7 +58,7 @@ class ExecutorConfig:
     # Straight-line tool motions (grasp descent, push stroke): tool speed and acceleration caps.
     linear_speed_m_s: float = 0.2
     linear_acceleration_m_s2: float = 1.0
-    home_joint_positions: tuple[float, ...] = (1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0)
+    home_joint_positions: tuple[float, ...] = tuple(BUILTIN_SIM_CELL["home_joint_positions"])
     # Commanded tool positions must lie within the workspace grown by this margin.
     workspace_margin_m: float = 0.02
     # ... and at most this high above the table (the heightmap's z range can be shallower).
@@ -69,15 +69,17 @@ class ExecutorConfig:
     min_link_height_m: float = 0.06
     # Height above the target at which approaches and lifts start / end.
     approach_height_m: float = 0.15
-    # Grasp: descend this far below the local top, but never below table + grasp_min_height_m.
-    grasp_depth_m: float = 0.04
+    # Grasp: descend this far below the local top, but never below table + grasp_min_height_m
+    # (a shared cell parameter: policy_node's grasp check uses it too).
+    grasp_depth_m: float = BUILTIN_SIM_CELL["grasp_depth_m"]
     grasp_min_height_m: float = 0.02
     # Push: TCP this far above the local top at the start pixel; stroke length.
     push_height_m: float = 0.01
     push_min_height_m: float = 0.01
     push_length_m: float = 0.1
-    # Gripper opening, metres: fully open, and widths at or below which a grasp counts as empty.
-    gripper_open_width_m: float = 0.085
+    # Gripper opening, metres: fully open (a shared cell parameter, as grasp_depth_m), and widths
+    # at or below which a grasp counts as empty.
+    gripper_open_width_m: float = BUILTIN_SIM_CELL["gripper_open_width_m"]
     gripper_closed_width_m: float = 0.0
     grasp_success_min_width_m: float = 0.008
     # Execution watch: final joint error tolerance and extra time past the trajectory's end.

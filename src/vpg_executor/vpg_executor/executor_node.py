@@ -18,7 +18,7 @@ from vpg_interfaces.action import ExecutePrimitive
 from vpg_interfaces.msg import Heightmap, Transition
 from vpg_interfaces.srv import SelectAction
 
-from vpg_perception.cell_config import CellConfig, REQUIRED_KEYS, find_config_dir, read_node_parameters
+from vpg_perception.cell_config import CellConfig, builtin_cell_parameters
 
 from .config import ExecutorConfig
 from .recorder import McapRecorder
@@ -31,27 +31,17 @@ NODE_PARAMETERS = {"autonomous": False, "explore": True, "max_actions": 0, "heig
                    "record_dir": "bags", "record_topics": DEFAULT_RECORD_TOPICS}
 
 
-def sim_defaults() -> dict:
-    """Parameter defaults: the sim cell's shared + executor_node sections, then the node's own."""
-    try:
-        params = read_node_parameters(find_config_dir() / "sim_cell.yaml", "executor_node")
-    except FileNotFoundError:
-        params = {}
-    defaults = ExecutorConfig.parameter_defaults()
-    defaults.update({k: v for k, v in params.items() if k != "use_sim_time"})
-    for key, value in NODE_PARAMETERS.items():
-        defaults.setdefault(key, value)
-    return defaults
+def node_defaults() -> dict:
+    """Declared parameter defaults: ExecutorConfig's, the built-in sim cell's shared parameters, the
+    node's own. The cell's parameter file (--params-file) gives the real values; the node never
+    reads a config file itself, so on the real cell nothing of the sim cell leaks in."""
+    return {**ExecutorConfig.parameter_defaults(), **builtin_cell_parameters(), **NODE_PARAMETERS}
 
 
 class ExecutorNode(Node):
     def __init__(self):
         super().__init__("executor_node")
-        defaults = sim_defaults()
-        missing = [k for k in REQUIRED_KEYS if k not in defaults]
-        if missing:
-            raise RuntimeError(f"no default for {missing}: config/sim_cell.yaml not found (set VPG_CONFIG_DIR)")
-        values = {name: self.declare_parameter(name, value).value for name, value in defaults.items()}
+        values = {name: self.declare_parameter(name, value).value for name, value in node_defaults().items()}
         self.add_on_set_parameters_callback(self.parameters_callback)
         self.config = ExecutorConfig.from_parameters(values)
         self.cell = CellConfig.from_parameters(values, source="executor_node parameters")

@@ -20,7 +20,7 @@ from vpg_perception.cell_config import CellConfig
 
 from .config import ExecutorConfig
 from .kinematics import IKError, UR5Kinematics, top_down_rotation
-from .trajectory import JointTrajectory, TrajectoryError, plan_joint_motion, plan_tool_line
+from .trajectory import PlannedTrajectory, TrajectoryError, plan_joint_motion, plan_tool_line
 
 LOG = logging.getLogger(__name__)
 
@@ -43,7 +43,7 @@ class MotionBackend(Protocol):
     def joint_positions(self) -> np.ndarray:
         """Measured joints (6,), rad."""
 
-    def execute(self, trajectory: JointTrajectory, should_stop: Callable[[], bool]) -> None:
+    def execute(self, trajectory: PlannedTrajectory, should_stop: Callable[[], bool]) -> None:
         """Run ``trajectory`` from its first sample to its end, then confirm the goal; raise
         MotionError with the reason on a time-out or failure. When ``should_stop()`` turns true,
         stop the arm where it is and raise Cancelled."""
@@ -60,7 +60,7 @@ class MotionRecord:
     """One executed motion: what it was for, the trajectory, and the commanded TCP target (m)."""
 
     label: str
-    trajectory: JointTrajectory
+    trajectory: PlannedTrajectory
     tcp_target: np.ndarray | None
 
 
@@ -73,7 +73,7 @@ class Arm:
 
     def __init__(self, backend: MotionBackend, cell: CellConfig, config: ExecutorConfig,
                  on_phase: Callable[[str], None] | None = None, should_stop: Callable[[], bool] | None = None,
-                 on_trajectory: Callable[[JointTrajectory], None] | None = None):
+                 on_trajectory: Callable[[PlannedTrajectory], None] | None = None):
         self.backend = backend
         self.cell = cell
         self.config = config
@@ -100,7 +100,7 @@ class Arm:
                                   f"{ws.as_flat()[:4]} (+{margin} m margin) or above z={ceiling:.3f} m; refused")
         return p
 
-    def check_trajectory(self, trajectory: JointTrajectory) -> None:
+    def check_trajectory(self, trajectory: PlannedTrajectory) -> None:
         """SafetyError when a sample breaks a joint limit or puts the TCP below the table."""
         limits = np.asarray(self.config.joint_position_limits)
         bad = np.abs(trajectory.positions_rad) > limits + 1e-9
@@ -126,7 +126,7 @@ class Arm:
             raise Cancelled(f"cancelled before {name}")
         self.on_phase(name)
 
-    def _run(self, trajectory: JointTrajectory, tcp_target: np.ndarray | None) -> None:
+    def _run(self, trajectory: PlannedTrajectory, tcp_target: np.ndarray | None) -> None:
         self.check_trajectory(trajectory)
         self.on_trajectory(trajectory)
         self.backend.execute(trajectory, self.should_stop)

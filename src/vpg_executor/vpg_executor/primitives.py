@@ -13,17 +13,16 @@ from typing import Sequence
 
 import numpy as np
 
-from .motion import Arm
+from vpg_perception.task import Primitive
 
-GRASP = "grasp"
-PUSH = "push"
+from .motion import Arm
 
 
 @dataclasses.dataclass
 class PrimitiveOutcome:
     """What a primitive did: grasp_success and gripper_width_m (after the lift) for grasps."""
 
-    primitive: str
+    primitive: Primitive
     grasp_success: bool = False
     gripper_width_m: float = 0.0
     tcp_targets: list[np.ndarray] = dataclasses.field(default_factory=list)
@@ -58,7 +57,7 @@ def grasp(arm: Arm, x: float, y: float, surface_z: float, angle_rad: float, dept
     z = grasp_height(surface_z, cell.table_height, grasp_depth(depth_m, cfg.grasp_depth_m), cfg.grasp_min_height_m)
     above = np.array([x, y, max(surface_z, z) + cfg.approach_height_m])
     target = np.array([x, y, z])
-    outcome = PrimitiveOutcome(GRASP, tcp_targets=[above, target])
+    outcome = PrimitiveOutcome(Primitive.GRASP, tcp_targets=[above, target])
     # Refuse an out-of-bounds grasp before anything moves.
     arm.check_tcp_target(above)
     arm.check_tcp_target(target)
@@ -94,7 +93,7 @@ def push(arm: Arm, x: float, y: float, surface_z: float, angle_rad: float) -> Pr
     end = np.append(push_end((x, y), angle_rad, cfg.push_length_m, arm), z)
     above_start = start + [0.0, 0.0, cfg.approach_height_m]
     above_end = end + [0.0, 0.0, cfg.approach_height_m]
-    outcome = PrimitiveOutcome(PUSH, tcp_targets=[above_start, start, end, above_end])
+    outcome = PrimitiveOutcome(Primitive.PUSH, tcp_targets=[above_start, start, end, above_end])
     for p in outcome.tcp_targets:
         arm.check_tcp_target(p)
     arm.phase("close")

@@ -1,5 +1,6 @@
-"""Rewards as in the original VPG: grasp success from the finger width, scene change from the
-heightmaps before and after, and the Transition record handed to the learner.
+"""Scoring as in the original VPG: grasp success from the finger width, scene change from the
+heightmaps before and after, and the ``PrimitiveScore`` the executor publishes as a Transition.
+The reward values themselves are ``vpg_perception.task``'s, shared with the learner.
 
 Heightmaps are (rows, cols) float arrays, metres above the workspace floor (0 where unseen).
 """
@@ -9,8 +10,7 @@ import dataclasses
 
 import numpy as np
 
-GRASP_REWARD = 1.0
-PUSH_REWARD = 0.5
+from vpg_perception.task import Primitive, reward
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,24 +47,15 @@ def change_detected(before_m: np.ndarray, after_m: np.ndarray, grasp_success: bo
     return bool(grasp_success or cells > thresholds.min_cells), cells
 
 
-def reward(primitive: str, grasp_success: bool, changed: bool) -> float:
-    """1.0 for a successful grasp, 0.5 for a push that changed the scene, else 0.0."""
-    if primitive == "grasp":
-        return GRASP_REWARD if grasp_success else 0.0
-    if primitive == "push":
-        return PUSH_REWARD if changed else 0.0
-    raise ValueError(f"unknown primitive {primitive!r}: expected 'push' or 'grasp'")
-
-
 @dataclasses.dataclass
-class Transition:
-    """One executed primitive for Q-learning (the library form of vpg_interfaces/Transition).
+class PrimitiveScore:
+    """How one executed primitive scored (the library form of vpg_interfaces/Transition).
 
     pixel_row/pixel_col: heightmap cell; angle_rad: action angle in base_link; stamps are
     seconds (ROS time) of the heightmaps before and after; gripper_width_m is 0 for pushes.
     """
 
-    primitive: str
+    primitive: Primitive
     pixel_row: int
     pixel_col: int
     rotation_index: int
@@ -78,13 +69,14 @@ class Transition:
     heightmap_after_stamp_s: float
 
 
-def make_transition(primitive: str, pixel_row: int, pixel_col: int, rotation_index: int, angle_rad: float,
+def score_primitive(primitive: Primitive, pixel_row: int, pixel_col: int, rotation_index: int, angle_rad: float,
                     grasp_success: bool, gripper_width_m: float, before_m: np.ndarray, after_m: np.ndarray,
                     before_stamp_s: float, after_stamp_s: float,
-                    thresholds: ChangeThresholds = ChangeThresholds()) -> Transition:
+                    thresholds: ChangeThresholds = ChangeThresholds()) -> PrimitiveScore:
     """Score one primitive from its grasp outcome and the heightmaps around it."""
+    primitive = Primitive.parse(primitive)
     changed, cells = change_detected(before_m, after_m, grasp_success, thresholds)
-    return Transition(primitive, int(pixel_row), int(pixel_col), int(rotation_index), float(angle_rad),
-                      reward(primitive, grasp_success, changed), bool(grasp_success), changed, cells,
-                      float(gripper_width_m) if primitive == "grasp" else 0.0, float(before_stamp_s),
-                      float(after_stamp_s))
+    return PrimitiveScore(primitive, int(pixel_row), int(pixel_col), int(rotation_index), float(angle_rad),
+                          reward(primitive, grasp_success, changed), bool(grasp_success), changed, cells,
+                          float(gripper_width_m) if primitive == Primitive.GRASP else 0.0, float(before_stamp_s),
+                          float(after_stamp_s))

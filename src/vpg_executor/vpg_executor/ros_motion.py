@@ -21,7 +21,7 @@ from trajectory_msgs.msg import JointTrajectoryPoint
 
 from .config import ExecutorConfig
 from .motion import Cancelled, MotionError
-from .trajectory import ExecutionWatch, JointTrajectory, plan_stop
+from .trajectory import ExecutionWatch, PlannedTrajectory, plan_stop
 
 TRAJECTORY_TOPIC = "/scaled_joint_trajectory_controller/joint_trajectory"
 GRIPPER_TOPIC = "/onrobot/finger_width_controller/commands"
@@ -40,7 +40,7 @@ def control_msgs_available() -> tuple[bool, str]:
     return True, ""
 
 
-def to_msg(trajectory: JointTrajectory) -> JointTrajectoryMsg:
+def to_msg(trajectory: PlannedTrajectory) -> JointTrajectoryMsg:
     """Library trajectory -> trajectory_msgs/JointTrajectory (header stamp 0 = start on receipt,
     the first sample dropped because the controller starts from the measured state)."""
     msg = JointTrajectoryMsg()
@@ -135,7 +135,7 @@ class RosTopicBackend:
         self.trajectory_pub.publish(to_msg(plan_stop(q, qd, self.config.limits, self.config.joint_names,
                                                      self.config.sample_period_s)))
 
-    def execute(self, trajectory: JointTrajectory, should_stop: Callable[[], bool]) -> None:
+    def execute(self, trajectory: PlannedTrajectory, should_stop: Callable[[], bool]) -> None:
         self.trajectory_pub.publish(to_msg(trajectory))
         watch = ExecutionWatch(trajectory, self.now_s(), self.config.goal_tolerance_rad,
                                self.config.goal_time_tolerance_s)
@@ -216,7 +216,7 @@ class ControlMsgsBackend(RosTopicBackend):
             time.sleep(0.005)
         return future.result()
 
-    def execute(self, trajectory: JointTrajectory, should_stop: Callable[[], bool]) -> None:
+    def execute(self, trajectory: PlannedTrajectory, should_stop: Callable[[], bool]) -> None:
         if not self._follow.wait_for_server(timeout_sec=2.0):
             raise MotionError("FollowJointTrajectory server not found; is the UR driver running?")
         goal = self._follow_type.Goal(trajectory=to_msg(trajectory))

@@ -9,7 +9,7 @@ import numpy as np
 
 from .config import ExecutorConfig
 from .motion import Cancelled, MotionError
-from .trajectory import ExecutionWatch, JointTrajectory, plan_stop
+from .trajectory import ExecutionWatch, PlannedTrajectory, plan_stop
 
 LOG = logging.getLogger(__name__)
 
@@ -24,7 +24,7 @@ class SimCellBackend:
         self.cell = cell
         self.config = config
         self._check_steps = max(1, int(round(check_every_s / cell.time_step_s)))
-        self.executed: list[JointTrajectory] = []
+        self.executed: list[PlannedTrajectory] = []
 
     def joint_positions(self) -> np.ndarray:
         return np.asarray(self.cell.joint_positions(), dtype=float)
@@ -38,7 +38,7 @@ class SimCellBackend:
         while self.cell.trajectory_active:
             self.cell.step(self._check_steps)
 
-    def execute(self, trajectory: JointTrajectory, should_stop: Callable[[], bool]) -> None:
+    def execute(self, trajectory: PlannedTrajectory, should_stop: Callable[[], bool]) -> None:
         from vpg_sim_bridge.cell import TrajectoryRejected
 
         # The first sample is where the arm already is: the follower starts from the measured state.

@@ -1,14 +1,14 @@
-"""One VPG step on the ROS side (used by executor_node): heightmap before, primitive through the
-motion interface, heightmap after (the first whose source stamp is later than the end of the
-motion, arm at home), reward, Transition message; plus the autonomous loop. Not a Node: it is
-handed the node's entities so the node file stays thin."""
+"""The ROS side of one VPG step (used by executor_node): waits for the heightmap before, converts
+the goal to a ``step.PrimitiveRequest``, runs ``step.execute_step`` (the executor's rules, shared
+with the in-process cell), waits for the heightmap after (the first whose source stamp is later
+than the end of the motion, arm at home) and publishes the Transition; plus the autonomous loop.
+Not a Node: it is handed the node's entities so the node file stays thin."""
 from __future__ import annotations
 
 import dataclasses
 import threading
 import time
 
-import numpy as np
 from builtin_interfaces.msg import Time
 from vpg_interfaces.action import ExecutePrimitive
 from vpg_interfaces.msg import Action, Transition
@@ -16,19 +16,17 @@ from vpg_interfaces.srv import SelectAction
 
 from vpg_perception.cell_config import CellConfig
 from vpg_perception.ros_conversions import msg_to_heightmap, stamp_to_ns
+from vpg_perception.task import Primitive
 
-from . import primitives, rewards
 from .config import ExecutorConfig
-from .kinematics import IKError
-from .motion import Arm, Cancelled, MotionError, SafetyError
-from .trajectory import TrajectoryError
-
-FAILURES = (IKError, SafetyError, TrajectoryError, MotionError)
+from .motion import Arm
+from .step import PrimitiveRequest, StepResult, execute_step
 
 
 @dataclasses.dataclass
-class StepOutcome:
-    """Result of one step: ``success`` False with ``message`` when the primitive was refused or failed."""
+class GoalOutcome:
+    """What the action server answers: ``success`` False with ``message`` when the primitive was
+    refused or failed, or no heightmap came before it."""
 
     success: bool
     message: str
@@ -37,6 +35,19 @@ class StepOutcome:
     change_detected: bool = False
     reward: float = 0.0
     cancelled: bool = False
+
+    @classmethod
+    def of(cls, result: StepResult, note: str = "") -> "GoalOutcome":
+        return cls(result.ok, result.message + note, result.grasp_success, result.gripper_width_m,
+                   result.change_detected, result.reward, result.cancelled)
+
+
+def request_of(action: Action) -> PrimitiveRequest:
+    """The library form of an Action message; an empty pose means the cell centre."""
+    p = action.pose.pose.position
+    xy = None if abs(p.x) + abs(p.y) < 1e-9 else (float(p.x), float(p.y))
+    return PrimitiveRequest(Primitive.parse(action.primitive), int(action.pixel_row), int(action.pixel_col),
+                            int(action.rotation_index), float(action.angle), float(action.grasp_depth), xy)
 
 
 def _time_msg(ns: int) -> Time:
@@ -76,76 +87,47 @@ class StepRunner:
                 self._heightmap_cv.wait(timeout=min(remaining, 0.1))
             return self._heightmap
 
-    def target_of(self, action: Action, height_m: np.ndarray) -> tuple[float, float, float]:
-        """TCP (x, y) from the action pose (pixel centre when the pose is empty) and the local top z."""
-        p = action.pose.pose.position
-        if abs(p.x) + abs(p.y) < 1e-9:
-            x, y = self.cell.workspace.pixel_to_xy(action.pixel_row, action.pixel_col, self.cell.heightmap_resolution)
-        else:
-            x, y = p.x, p.y
-        radius = max(0, int(round(self.config.local_top_radius_m / self.cell.heightmap_resolution)))
-        top = primitives.local_top(height_m, action.pixel_row, action.pixel_col, radius) + self.cell.workspace.z_min
-        return float(x), float(y), float(top)
-
-    def run_step(self, action: Action, on_phase, should_stop) -> StepOutcome:
+    def run_step(self, action: Action, on_phase, should_stop) -> GoalOutcome:
         outcome = self._run_step(action, on_phase, should_stop)
         self.steps += 1
         self.failures += 0 if outcome.success else 1
         self.last_message, self.last_ok = outcome.message, outcome.success
         return outcome
 
-    def _run_step(self, action: Action, on_phase, should_stop) -> StepOutcome:
+    def _run_step(self, action: Action, on_phase, should_stop) -> GoalOutcome:
         before_msg = self.wait_heightmap(-1, self.heightmap_timeout_s)
         if before_msg is None:
-            return StepOutcome(False, f"no /vpg/heightmap within {self.heightmap_timeout_s} s; is heightmap_node running?")
+            return GoalOutcome(False, f"no /vpg/heightmap within {self.heightmap_timeout_s} s; is heightmap_node running?")
         before = msg_to_heightmap(before_msg)
         if self.recording is not None:
             self.recording.write_action(action)
-        name = primitives.GRASP if action.primitive == Action.GRASP else primitives.PUSH
-        x, y, top = self.target_of(action, before.height)
         arm = Arm(self.backend, self.cell, self.config, on_phase=on_phase, should_stop=should_stop)
-        try:
-            if name == primitives.GRASP:
-                outcome = primitives.grasp(arm, x, y, top, float(action.angle), float(action.grasp_depth))
-            else:
-                outcome = primitives.push(arm, x, y, top, float(action.angle))
-        except Cancelled as error:
-            return StepOutcome(False, str(error), cancelled=True)
-        except FAILURES as error:
-            self.log.warning(f"{name} at ({x:.3f}, {y:.3f}) failed: {error}")
-            self._recover(arm)
-            return StepOutcome(False, f"{name} failed: {error}")
-        end_ns = self.node.get_clock().now().nanoseconds
-        on_phase("observe")
-        after_msg = self.wait_heightmap(max(end_ns, stamp_to_ns(before_msg.header.stamp)), self.heightmap_timeout_s)
-        after = msg_to_heightmap(after_msg).height if after_msg is not None else before.height
-        transition = rewards.make_transition(
-            name, action.pixel_row, action.pixel_col, action.rotation_index, action.angle, outcome.grasp_success,
-            outcome.gripper_width_m, before.height, after, before.stamp_ns * 1e-9,
-            (stamp_to_ns(after_msg.header.stamp) if after_msg is not None else 0) * 1e-9)
-        msg = Transition(action=action, reward=transition.reward, grasp_success=transition.grasp_success,
-                         change_detected=transition.change_detected, gripper_width=transition.gripper_width_m,
+        after_msgs = []
+
+        def observe_after():
+            end_ns = self.node.get_clock().now().nanoseconds
+            on_phase("observe")
+            msg = self.wait_heightmap(max(end_ns, stamp_to_ns(before_msg.header.stamp)), self.heightmap_timeout_s)
+            after_msgs.append(msg)
+            return msg_to_heightmap(msg) if msg is not None else None
+
+        result = execute_step(arm, self.cell, self.config, request_of(action), before, observe_after)
+        if not result.ok:
+            if not result.cancelled:
+                self.log.warning(result.message)
+            return GoalOutcome.of(result)
+        after_msg = after_msgs[0]
+        msg = Transition(action=action, reward=result.reward, grasp_success=result.grasp_success,
+                         change_detected=result.change_detected, gripper_width=result.gripper_width_m,
                          heightmap_before_stamp=before_msg.header.stamp,
                          heightmap_after_stamp=after_msg.header.stamp if after_msg is not None else _time_msg(0))
         msg.header.stamp = self.node.get_clock().now().to_msg()
         msg.header.frame_id = "base_link"
         self.transition_pub.publish(msg)
         note = "" if after_msg is not None else f"; no heightmap after the motion within {self.heightmap_timeout_s} s"
-        self.log.info(f"{name}: reward {transition.reward}, grasp {transition.grasp_success}, "
-                      f"{transition.changed_cells} cells changed{note}")
-        return StepOutcome(True, f"{name} done{note}", transition.grasp_success, transition.gripper_width_m,
-                           transition.change_detected, transition.reward)
-
-    def _recover(self, arm: Arm) -> None:
-        """After a failed motion: lift straight up if low, then go home, so the loop can go on."""
-        try:
-            p = arm.tcp_position()
-            if p[2] < self.cell.table_height + self.config.approach_height_m and self.cell.workspace.contains_xy(
-                    p[0], p[1], self.config.workspace_margin_m):
-                arm.move_line([p[0], p[1], self.cell.table_height + self.config.approach_height_m], "recover_lift")
-            arm.move_home()
-        except (Cancelled, *FAILURES) as error:
-            self.log.error(f"could not bring the arm home after a failure: {error}; check the cell")
+        self.log.info(f"{result.request.primitive.label}: reward {result.reward}, grasp {result.grasp_success}, "
+                      f"{result.score.changed_cells} cells changed{note}")
+        return GoalOutcome.of(result, note)
 
     def execute_goal(self, goal_handle):
         result = ExecutePrimitive.Result()
@@ -161,7 +143,7 @@ class StepRunner:
             outcome = self.run_step(goal_handle.request.action, on_phase, lambda: goal_handle.is_cancel_requested)
         except Exception as error:  # the server must answer every goal, whatever broke
             self.log.error(f"primitive crashed: {error!r}")
-            outcome = StepOutcome(False, f"internal error: {error!r}")
+            outcome = GoalOutcome(False, f"internal error: {error!r}")
         finally:
             self.busy.release()
         result.success, result.message = outcome.success, outcome.message
@@ -214,4 +196,4 @@ class StepRunner:
         self.log.info(f"autonomous loop ended after {done} actions")
 
 
-__all__ = ["StepRunner", "StepOutcome"]
+__all__ = ["StepRunner", "GoalOutcome", "request_of"]

@@ -23,7 +23,7 @@ class TrajectoryError(ValueError):
 
 
 @dataclasses.dataclass
-class JointTrajectory:
+class PlannedTrajectory:
     """A sampled joint trajectory (the library's trajectory_msgs/JointTrajectory).
 
     times_s: (N,) from 0, increasing; positions_rad, velocities_rad_s, accelerations_rad_s2: (N, 6).
@@ -58,7 +58,7 @@ def _limit_vector(values: Sequence[float], scale: float = 1.0) -> list[float]:
 
 
 def plan_joint_motion(q_start: Sequence[float], q_goal: Sequence[float], limits: MotionLimits,
-                      joint_names: Sequence[str], sample_period_s: float = 0.008, label: str = "") -> JointTrajectory:
+                      joint_names: Sequence[str], sample_period_s: float = 0.008, label: str = "") -> PlannedTrajectory:
     """Time-optimal, jerk-limited motion from rest at ``q_start`` to rest at ``q_goal`` (rad),
     sampled every ``sample_period_s`` (the last sample lies exactly at the goal). Raises
     TrajectoryError when a goal lies outside the position limits or ruckig finds no profile."""
@@ -96,12 +96,12 @@ def plan_joint_motion(q_start: Sequence[float], q_goal: Sequence[float], limits:
     samples = [trajectory.at_time(float(t)) for t in times]
     positions = np.array([s[0] for s in samples])
     positions[-1] = q_goal
-    return JointTrajectory(tuple(joint_names), times, positions, np.array([s[1] for s in samples]),
+    return PlannedTrajectory(tuple(joint_names), times, positions, np.array([s[1] for s in samples]),
                            np.array([s[2] for s in samples]), label)
 
 
 def plan_stop(q_now: Sequence[float], qd_now: Sequence[float], limits: MotionLimits, joint_names: Sequence[str],
-              sample_period_s: float = 0.008, label: str = "stop") -> JointTrajectory:
+              sample_period_s: float = 0.008, label: str = "stop") -> PlannedTrajectory:
     """Fastest jerk-limited braking from the measured joints ``q_now`` (rad) and velocities
     ``qd_now`` (rad/s) to rest, within the acceleration and jerk limits (ruckig's velocity
     interface; the start acceleration is taken as 0). A robot at rest gets a short hold."""
@@ -133,7 +133,7 @@ def plan_stop(q_now: Sequence[float], qd_now: Sequence[float], limits: MotionLim
         velocities = accelerations = np.zeros((n, dofs))
     bounds = np.asarray(limits.position_rad)
     positions = np.clip(positions, -bounds, bounds)
-    return JointTrajectory(tuple(joint_names), times, positions, velocities, accelerations, label)
+    return PlannedTrajectory(tuple(joint_names), times, positions, velocities, accelerations, label)
 
 
 def _profile_1d(length: float, v_max: float, a_max: float, j_max: float) -> Trajectory:
@@ -152,7 +152,7 @@ def _profile_1d(length: float, v_max: float, a_max: float, j_max: float) -> Traj
 def plan_tool_line(kinematics: UR5Kinematics, q_start: Sequence[float], p_end: Sequence[float], rotation: np.ndarray,
                    limits: MotionLimits, joint_names: Sequence[str], max_speed_m_s: float, max_acceleration_m_s2: float,
                    sample_period_s: float = 0.008, waypoint_spacing_m: float = 0.005,
-                   label: str = "") -> JointTrajectory:
+                   label: str = "") -> PlannedTrajectory:
     """Straight TCP line from FK(``q_start``) to ``p_end`` (m) at fixed ``rotation``: IK every
     ``waypoint_spacing_m`` along the line (each nearest the previous), then a jerk-limited speed
     profile along the path chosen so that no joint exceeds its velocity, acceleration or jerk
@@ -194,7 +194,7 @@ def plan_tool_line(kinematics: UR5Kinematics, q_start: Sequence[float], p_end: S
         velocities, accelerations = finite_differences(times, positions)
         if (np.abs(velocities).max(axis=0) <= np.asarray(limits.velocity_rad_s)).all() and \
                 (np.abs(accelerations).max(axis=0) <= np.asarray(limits.acceleration_rad_s2)).all():
-            return JointTrajectory(tuple(joint_names), times, positions, velocities, accelerations, label)
+            return PlannedTrajectory(tuple(joint_names), times, positions, velocities, accelerations, label)
         v_cap, a_cap, j_cap = v_cap * 0.7, a_cap * 0.5, j_cap * 0.35
     raise TrajectoryError(f"{label or 'line'}: no speed profile keeps the joints within their limits; "
                           "the line passes too close to a singularity")
@@ -258,7 +258,7 @@ class ExecutionWatch:
     the trajectory time has passed and every joint is within ``goal_tolerance_rad`` of the goal;
     aborted when that has not happened ``goal_time_tolerance_s`` after the trajectory's end."""
 
-    def __init__(self, trajectory: JointTrajectory, start_time_s: float, goal_tolerance_rad: float,
+    def __init__(self, trajectory: PlannedTrajectory, start_time_s: float, goal_tolerance_rad: float,
                  goal_time_tolerance_s: float):
         self.trajectory = trajectory
         self.start_time_s = start_time_s

@@ -1,20 +1,63 @@
-"""The one cell geometry (workspace, heightmap grid, camera) shared by every package.
+"""The one cell geometry (workspace, heightmap grid, camera, jaws) shared by every package.
 
 It is read from the ``/**: ros__parameters`` section of a ROS parameter file under ``config/``
 (``sim_cell.yaml`` or ``real_cell.yaml``), so nodes and pure libraries see the same numbers.
-All positions are metres in ``base_link``; angles are radians.
+Nodes get it as ROS parameters (the launcher passes the cell file as ``--params-file``) and never
+open the file themselves; ``BUILTIN_SIM_CELL`` is their declared default, so a node started with
+no parameter file runs as in the sim cell. All positions are metres in ``base_link``; angles are radians.
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import os
 import pathlib
-from typing import Any, Mapping, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 import yaml
 
 SHARED_SECTION = "/**"
+
+# The "/**" section of config/sim_cell.yaml, value for value (a test holds them equal): the one
+# built-in copy of the cell parameters, which the nodes declare as their defaults.
+BUILTIN_SIM_CELL: dict[str, Any] = {
+    "use_sim_time": True,
+    "workspace": [-0.724, -0.276, -0.224, 0.224, -0.0001, 0.4],
+    "heightmap_resolution": 0.002,
+    "camera_pose": [-0.5, 0.0, 0.7, 1.0, 0.0, 0.0, 0.0],
+    "depth_scale": 1.0,
+    "camera_intrinsics": [618.62, 618.62, 320.0, 240.0],
+    "camera_width": 640,
+    "camera_height": 480,
+    "table_height": 0.0,
+    "drop_position": [-0.5, -0.45, 0.25],
+    "tool_length": 0.215,
+    "gripper_open_width_m": 0.08,
+    "grasp_depth_m": 0.03,
+    "finger_pad_width_m": 0.03,
+    "calibration_squares": [5, 4],
+    "calibration_square_m": 0.02,
+    "calibration_target_offset": [0.0, -0.085, 0.17],
+    "joint_names": ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
+                    "wrist_3_joint"],
+    "joint_position_limits": [6.283185, 6.283185, 3.141593, 6.283185, 6.283185, 6.283185],
+    "joint_velocity_limit": 3.141593,
+    "home_joint_positions": [1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0],
+}
+
+
+def builtin_cell_parameters(names: Iterable[str] | None = None) -> dict[str, Any]:
+    """Copies of ``BUILTIN_SIM_CELL`` entries to declare as node parameter defaults: ``names`` in
+    that order, or all but ``use_sim_time`` (every rclpy node declares that one itself)."""
+    if names is None:
+        names = [name for name in BUILTIN_SIM_CELL if name != "use_sim_time"]
+    names = list(names)
+    unknown = [name for name in names if name not in BUILTIN_SIM_CELL]
+    if unknown:
+        raise KeyError(f"{', '.join(unknown)} not among the shared cell parameters ({', '.join(BUILTIN_SIM_CELL)}); "
+                       "add it to the /** section of config/sim_cell.yaml and to BUILTIN_SIM_CELL")
+    return {name: copy.deepcopy(BUILTIN_SIM_CELL[name]) for name in names}
 
 
 @dataclasses.dataclass(frozen=True)

@@ -18,10 +18,23 @@ from .cell_config import SHARED_SECTION
 
 _SECTION = re.compile(r"""^(["']?)/\*\*\1\s*:""")
 _TOP_LEVEL = re.compile(r"^[^\s#]")
+# Decimal places written: micrometres for x y z, 8 places for the quaternion so that it stays
+# unit-norm to ~1e-8 after rounding, 6 for depth_scale. The read-back check compares against these
+# same strings, never against the unrounded input rounded again: a second rounding can land on the
+# other side of a boundary (0.99904949999 is written 0.99904950, which rounds to 0.999050 at 6
+# places while the input rounds to 0.999049).
+_POSITION_DIGITS = 6
+_QUATERNION_DIGITS = 8
+_DEPTH_SCALE_DIGITS = 6
 
 
-def _format_list(values: Sequence[float], digits: int) -> str:
-    return "[" + ", ".join(f"{float(v):.{digits}f}" for v in values) + "]"
+def _pose_strings(camera_pose: Sequence[float]) -> list[str]:
+    return ([f"{float(v):.{_POSITION_DIGITS}f}" for v in camera_pose[:3]]
+            + [f"{float(v):.{_QUATERNION_DIGITS}f}" for v in camera_pose[3:]])
+
+
+def _depth_scale_string(depth_scale: float) -> str:
+    return f"{float(depth_scale):.{_DEPTH_SCALE_DIGITS}f}"
 
 
 def _shared_section_span(lines: list[str]) -> tuple[int, int]:
@@ -67,11 +80,11 @@ def update_calibration_text(text: str, camera_pose: Sequence[float], depth_scale
     if pose_at is None:
         raise ValueError(f"the '{SHARED_SECTION}' section has no camera_pose line to replace")
     first, stop, indent, comment = pose_at
-    pose_text = _format_list(camera_pose[:3], 6)[:-1] + ", " + _format_list(camera_pose[3:], 8)[1:]
+    pose_text = "[" + ", ".join(_pose_strings(camera_pose)) + "]"
     replacement = {first: (stop, [f"{indent}camera_pose: {pose_text}{' ' + comment if comment else ''}{newline}"])}
     if depth_scale is not None:
         scale_at = _find_key(lines, start + 1, end, "depth_scale")
-        value = f"{float(depth_scale):.6f}"
+        value = _depth_scale_string(depth_scale)
         if scale_at is None:
             replacement[stop] = (stop, [f"{indent}# Depth scale from calibration: true depth = depth_scale x camera depth.{newline}",
                                         f"{indent}depth_scale: {value}{newline}"])
@@ -98,9 +111,10 @@ def update_calibration_text(text: str, camera_pose: Sequence[float], depth_scale
 def _check_only_calibration_changed(old: str, new: str, camera_pose, depth_scale) -> None:
     before, after = yaml.safe_load(old) or {}, yaml.safe_load(new) or {}
     shared = after.get(SHARED_SECTION, {}).get("ros__parameters", {})
-    if [round(v, 6) for v in shared.get("camera_pose", [])] != [round(float(v), 6) for v in camera_pose]:
+    # YAML reads a plain decimal with float(), so what was written reads back exactly.
+    if shared.get("camera_pose") != [float(s) for s in _pose_strings(camera_pose)]:
         raise ValueError("the written camera_pose does not read back (unexpected file layout); file left as it was")
-    if depth_scale is not None and abs(float(shared.get("depth_scale", float("nan"))) - float(depth_scale)) > 1e-6:
+    if depth_scale is not None and shared.get("depth_scale") != float(_depth_scale_string(depth_scale)):
         raise ValueError("the written depth_scale does not read back (unexpected file layout); file left as it was")
     for document in (before, after):
         params = document.get(SHARED_SECTION, {}).get("ros__parameters", {})

@@ -14,18 +14,14 @@ from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 from vpg_interfaces.msg import Heightmap
 
-from .cell_config import Workspace, pose_to_matrix
+from .cell_config import Workspace, builtin_cell_parameters, pose_to_matrix
 from .frame_pipeline import KINDS, SOURCES, FrameRejected, HeightmapPipeline
 from .heightmap import kernel_available
 from .ros_conversions import camera_info_to_k, depth_image_to_m, heightmap_to_msg, image_to_numpy, stamp_to_ns
 
-# The sim cell's values (config/sim_cell.yaml "/**"), so the node runs with no arguments.
-SIM_DEFAULTS = {
-    "workspace": [-0.724, -0.276, -0.224, 0.224, -0.0001, 0.4],
-    "heightmap_resolution": 0.002,
-    "camera_pose": [-0.5, 0.0, 0.7, 1.0, 0.0, 0.0, 0.0],
-    "depth_scale": 1.0,
-}
+# The shared "/**" cell parameters the node uses; declared with the built-in sim cell values, so
+# the node runs with no arguments (the cell's parameter file gives the real ones).
+CELL_PARAMETERS = ("workspace", "heightmap_resolution", "camera_pose", "depth_scale")
 NODE_DEFAULTS = {
     "pairing_tolerance_s": 0.01,
     "sensor_queue_depth": 10,
@@ -40,7 +36,7 @@ CAMERA = "/camera/camera"
 class HeightmapNode(Node):
     def __init__(self):
         super().__init__("heightmap_node")
-        for name, default in {**SIM_DEFAULTS, **NODE_DEFAULTS}.items():
+        for name, default in {**builtin_cell_parameters(CELL_PARAMETERS), **NODE_DEFAULTS}.items():
             self.declare_parameter(name, default)
         self.pipeline = self._make_pipeline()
         self.add_on_set_parameters_callback(self.parameters_callback)
@@ -77,8 +73,8 @@ class HeightmapNode(Node):
             depth_scale=float(value("depth_scale")))
 
     def parameters_callback(self, params: list[Parameter]) -> SetParametersResult:
-        values = {name: self.get_parameter(name).value for name in SIM_DEFAULTS}
-        values.update({p.name: p.value for p in params if p.name in SIM_DEFAULTS})
+        values = {name: self.get_parameter(name).value for name in CELL_PARAMETERS}
+        values.update({p.name: p.value for p in params if p.name in CELL_PARAMETERS})
         tolerance = next((p.value for p in params if p.name == "pairing_tolerance_s"), 0.0)
         try:
             HeightmapPipeline(pose_to_matrix(values["camera_pose"]), Workspace.from_flat(values["workspace"]),
@@ -89,7 +85,7 @@ class HeightmapNode(Node):
         return SetParametersResult(successful=True)
 
     def post_parameters_callback(self, params: list[Parameter]) -> None:
-        if not any(p.name in SIM_DEFAULTS or p.name == "pairing_tolerance_s" for p in params):
+        if not any(p.name in CELL_PARAMETERS or p.name == "pairing_tolerance_s" for p in params):
             return
         old = self.pipeline
         self.pipeline = self._make_pipeline()

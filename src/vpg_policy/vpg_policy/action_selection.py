@@ -12,8 +12,10 @@ from typing import Iterable, Optional
 
 import numpy as np
 
+from vpg_perception.task import Primitive
+
 from .grasp_check import JawGeometry, single_object_depth
-from .records import GRASP, PUSH, ActionChoice, ToolTarget
+from .records import ActionChoice, ToolTarget
 
 
 def tool_quaternion(angle_rad: float) -> tuple[float, float, float, float]:
@@ -125,7 +127,7 @@ def select_action(q_maps: dict[int, np.ndarray], height_hm: np.ndarray, workspac
     none of them does, the best grasp stands.
     Raises ValueError when no allowed primitive has a map.
     """
-    allowed = set(allowed) or {PUSH, GRASP}
+    allowed = set(allowed) or set(Primitive)
     available = sorted(p for p in q_maps if p in allowed)
     if not available:
         raise ValueError(f"none of the allowed primitives {sorted(allowed)} has a Q map "
@@ -146,7 +148,7 @@ def select_action(q_maps: dict[int, np.ndarray], height_hm: np.ndarray, workspac
             combined = extra if mask is None else (extra & mask)
             if combined.any():
                 narrowed = combined
-        if p == GRASP and single_object_jaw is not None:
+        if p == Primitive.GRASP and single_object_jaw is not None:
             single = _single_object_grasp(q_maps[p], narrowed, height_hm, resolution_m, single_object_jaw,
                                           grasp_candidates, color_hm)
             if single is not None:
@@ -166,14 +168,14 @@ def select_action(q_maps: dict[int, np.ndarray], height_hm: np.ndarray, workspac
     elif len(available) == 1:
         primitive = available[0]
     else:
-        primitive = PUSH if decision[PUSH] > decision[GRASP] else GRASP
+        primitive = Primitive.PUSH if decision[Primitive.PUSH] > decision[Primitive.GRASP] else Primitive.GRASP
     rotation, row, col, value = best[primitive]
     num_rotations = q_maps[primitive].shape[0]
     target = tool_target(row, col, rotation, num_rotations, height_hm, workspace, resolution_m)
     whole = {p: float(np.max(q_maps[p])) for p in q_maps}
     return ActionChoice(primitive=primitive, row=row, col=col, rotation=rotation, angle_rad=target.angle_rad,
                         target=target, q_value=value, explored=explored,
-                        best_push_q=whole.get(PUSH, float("nan")), best_grasp_q=whole.get(GRASP, float("nan")),
+                        best_push_q=whole.get(Primitive.PUSH, float("nan")), best_grasp_q=whole.get(Primitive.GRASP, float("nan")),
                         used_mask=mask is not None, grasp_depth_m=depth[primitive])
 
 

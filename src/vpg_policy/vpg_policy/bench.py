@@ -139,7 +139,9 @@ def round_trips(network: str, calls: int, timeout_s: float, progress) -> dict:
 def training_steps(steps: int) -> dict:
     """Median time of Trainer.train_step (executed sample + one replay) on synthetic transitions."""
     from .config import PolicyConfig
-    from .records import GRASP, PUSH, Transition
+    from .records import Transition
+    from vpg_perception import task
+    from vpg_perception.task import Primitive
     from .synthetic import block_scene, empty_scene
     from .trainer import Trainer
 
@@ -149,11 +151,11 @@ def training_steps(steps: int) -> dict:
     for k in range(steps + 4):
         color, height, centre = block_scene(rng)
         success = k % 2 == 0
-        primitive = PUSH if k % 4 == 3 else GRASP
+        primitive = Primitive.PUSH if k % 4 == 3 else Primitive.GRASP
         after = empty_scene() if success else (color, height)
-        reward = (1.0 if primitive == GRASP else 0.5) if success else 0.0
+        reward = task.reward(primitive, success, success)
         result = trainer.train_step(Transition(color, height, primitive, centre[0], centre[1], k % 16, reward,
-                                               success and primitive == GRASP, success, *after))
+                                               success and primitive == Primitive.GRASP, success, *after))
         if k >= 4:   # after the first few, every step also replays a sample
             times.append(result.step_ms)
     return summary(times)

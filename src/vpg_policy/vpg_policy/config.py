@@ -1,15 +1,29 @@
 """The policy's single source of configuration (CleanRL style: one dataclass, a docstring per field).
 
-``policy_node`` fills it from its ROS parameters (``config/policy.yaml``); the library, the bench
-and the tests build it directly. Defaults are the paper's wherever the paper gives one.
+``policy_node`` fills it from its ROS parameters (``config/policy.yaml`` overlaid on the cell's
+``/**`` section, whose jaw becomes the ``jaw_*`` fields: ``CELL_JAW_PARAMETERS``); the library, the
+bench and the tests build it directly. ``policy_parameters`` gives the in-process code the values
+the node would see. Defaults are the paper's wherever the paper gives one, the jaw the sim cell's.
 """
 from __future__ import annotations
 
 import dataclasses
+import os
+import pathlib
 from typing import Any, Mapping
+
+from vpg_perception.cell_config import BUILTIN_SIM_CELL, Workspace, read_node_parameters
 
 NETWORKS = ("fast", "densenet")
 METHODS = ("vpg", "reactive", "grasping_only")
+# PolicyConfig jaw field -> the shared cell parameter ("/**") it defaults to: the executor's own
+# opening and grasp depth, so the grasp check judges the jaw that will really close. Checkpoints
+# store the jaw_* names, and `vpg evaluate` sets them to test a model with its training jaw.
+CELL_JAW_PARAMETERS = {"jaw_opening_m": "gripper_open_width_m", "jaw_pad_width_m": "finger_pad_width_m",
+                       "jaw_grasp_depth_m": "grasp_depth_m"}
+# The shared cell parameters policy_node declares: the heightmap grid (its size fixes the network
+# input before the first heightmap arrives) and the jaw.
+CELL_PARAMETERS = ("workspace", "heightmap_resolution", *CELL_JAW_PARAMETERS.values())
 
 
 @dataclasses.dataclass
@@ -50,12 +64,13 @@ class PolicyConfig:
     single_object_grasps: bool = True
     """Skip grasps whose jaws would squeeze two objects that the heightmap shows apart (a gap along
     the closing line): the best of the 64 best grasps that pass is taken."""
-    jaw_opening_m: float = 0.08
-    """Jaw opening for that check (m): the executor's gripper_open_width_m."""
-    jaw_pad_width_m: float = 0.03
-    """Finger pad width across the closing direction (m), RG2-like."""
-    jaw_grasp_depth_m: float = 0.03
-    """How far below the local top the fingertips go (m): the executor's grasp_depth_m."""
+    jaw_opening_m: float = BUILTIN_SIM_CELL["gripper_open_width_m"]
+    """Jaw opening for that check (m); policy_node: the cell's gripper_open_width_m (the executor's)."""
+    jaw_pad_width_m: float = BUILTIN_SIM_CELL["finger_pad_width_m"]
+    """Finger pad width across the closing direction (m); policy_node: the cell's finger_pad_width_m."""
+    jaw_grasp_depth_m: float = BUILTIN_SIM_CELL["grasp_depth_m"]
+    """How far below the local top the fingertips go (m); policy_node: the cell's grasp_depth_m
+    (the executor's)."""
     jaw_colour_tolerance: float = 0.03
     """Raised cells between the jaws whose chromaticities (channel / sum) differ by more than this
     are two objects, even where touching or stacked blocks show no gap in height (0 = heights only)."""
@@ -115,3 +130,43 @@ class PolicyConfig:
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+
+def jaw_from_cell(cell: Mapping[str, Any]) -> dict[str, float]:
+    """The ``jaw_*`` PolicyConfig values that the shared cell parameters ``cell`` give."""
+    missing = [name for name in CELL_JAW_PARAMETERS.values() if name not in cell]
+    if missing:
+        raise KeyError(f"cell parameters lack {', '.join(missing)} (the jaw: \"/**\" of config/sim_cell.yaml "
+                       "or config/real_cell.yaml)")
+    return {field: float(cell[name]) for field, name in CELL_JAW_PARAMETERS.items()}
+
+
+def field_defaults(cell: Mapping[str, Any]) -> dict[str, Any]:
+    """policy_node's declared default of every PolicyConfig field: the dataclass defaults, with the
+    jaw taken from the shared cell parameters ``cell``."""
+    return {**{f.name: f.default for f in dataclasses.fields(PolicyConfig)}, **jaw_from_cell(cell)}
+
+
+def heightmap_size_px(params: Mapping[str, Any]) -> int:
+    """Side (cells) of the square heightmap that ``workspace`` and ``heightmap_resolution`` give."""
+    rows, cols = Workspace.from_flat(params["workspace"]).grid_shape(float(params["heightmap_resolution"]))
+    if rows != cols or rows < 1:
+        raise ValueError(f"the policy needs a square heightmap; workspace {list(params['workspace'])} at "
+                         f"{params['heightmap_resolution']} m gives {rows} x {cols} cells: make its x and y "
+                         "spans equal")
+    return rows
+
+
+def policy_parameters(config_dir: str | os.PathLike, cell_file: str = "sim_cell.yaml") -> dict[str, Any]:
+    """The parameters policy_node sees in the graph (``--params-file`` the cell file, then policy.yaml),
+    without ROS: ``CELL_PARAMETERS`` from the cell file's ``/**`` section (also as the ``jaw_*`` fields),
+    overlaid with policy.yaml's ``policy_node`` section. ``cell_file``: a name in ``config_dir`` (or a path)."""
+    config_dir = pathlib.Path(config_dir)
+    shared = read_node_parameters(config_dir / cell_file)
+    missing = [name for name in CELL_PARAMETERS if name not in shared]
+    if missing:
+        raise KeyError(f"{config_dir / cell_file} lacks {', '.join(missing)} in its \"/**\" section")
+    params: dict[str, Any] = {name: shared[name] for name in CELL_PARAMETERS}
+    params.update(jaw_from_cell(shared))
+    params.update(read_node_parameters(config_dir / "policy.yaml", "policy_node"))
+    return params

@@ -24,7 +24,6 @@ import torch.nn.functional as F
 
 from .config import PolicyConfig
 from .densenet import FEATURE_CHANNELS, densenet121_features
-from .records import GRASP, PUSH
 from .rotation import padded_size, rotate_input, rotation_angles, unrotate_maps
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -137,4 +136,4 @@ def build_network(config: PolicyConfig, heightmap_size_px: int = 224) -> QNetwor
     return QNetwork(config, heightmap_size_px)
 
 
-__all__ = ["QNetwork", "build_network", "heightmap_tensor", "PUSH", "GRASP"]
+__all__ = ["QNetwork", "build_network", "heightmap_tensor"]

@@ -15,12 +15,14 @@ from typing import Iterable, Optional
 
 import numpy as np
 
+from vpg_perception.task import Primitive
+
 from .action_selection import object_mask, select_action, top_layer_mask
 from .grasp_check import JawGeometry
 from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from .config import PolicyConfig
 from .networks import build_network
-from .records import GRASP, ActionChoice, Transition, TrainStepResult
+from .records import ActionChoice, Transition, TrainStepResult
 from .trainer import Trainer
 
 LOG = logging.getLogger(__name__)
@@ -119,7 +121,7 @@ class PolicyCore:
             mask = object_mask(heightmap.height, self.config.mask_height_m, dilation_px)
         primitive_masks = {}
         if self.config.grasp_top_layer_m > 0:
-            primitive_masks[GRASP] = top_layer_mask(heightmap.height, self.config.grasp_top_layer_m)
+            primitive_masks[Primitive.GRASP] = top_layer_mask(heightmap.height, self.config.grasp_top_layer_m)
         with self.lock:
             start = time.perf_counter()
             q_maps = self.trainer.predict(heightmap.color, heightmap.height)

@@ -3,7 +3,6 @@
 resets its weights on /vpg/reset_weights. The work is done by PolicyCore (no ROS there)."""
 from __future__ import annotations
 
-import dataclasses
 import os
 import queue
 import threading
@@ -17,12 +16,13 @@ from sensor_msgs.msg import Image
 from std_srvs.srv import Trigger
 from vpg_interfaces.msg import Heightmap, Transition as TransitionMsg
 from vpg_interfaces.srv import SelectAction
+from vpg_perception.cell_config import builtin_cell_parameters
 from vpg_perception.ros_conversions import msg_to_heightmap, numpy_to_image, stamp_to_ns
+from vpg_perception.task import Primitive
 
 from .action_selection import q_map_heat_image
-from .config import PolicyConfig
+from .config import CELL_PARAMETERS, PolicyConfig, field_defaults, heightmap_size_px
 from .policy_core import PolicyCore, PolicyUnavailable
-from .records import GRASP, PUSH
 
 NODE_PARAMETERS = {"weights": "weights/vpg_default.pt", "checkpoint_dir": "", "resume": False, "training": False,
                    "max_heightmap_age_s": 10.0, "save_interval": 50, "heightmap_buffer": 16, "publish_q_maps": True}
@@ -41,24 +41,22 @@ def resolve_weights_path(path: str) -> str:
     return str(candidate) if candidate.exists() else path
 
 
-def heightmap_size_px() -> int:
-    try:
-        from vpg_perception.cell_config import load_cell_config
-        return load_cell_config().grid_shape[0]
-    except (FileNotFoundError, KeyError, ValueError):
-        return 224
-
-
 class PolicyNode(Node):
     def __init__(self):
         super().__init__("policy_node")
-        values = {f.name: self.declare_parameter(f.name, f.default).value for f in dataclasses.fields(PolicyConfig)}
+        # The cell's "/**" parameters first: the grid size, and the jaw that the jaw_* fields default
+        # to (a jaw_* value given to this node, e.g. a checkpoint's by `vpg evaluate`, still wins).
+        cell = {name: self.declare_parameter(name, default).value
+                for name, default in builtin_cell_parameters(CELL_PARAMETERS).items()}
+        values = {name: self.declare_parameter(name, default).value for name, default in field_defaults(cell).items()}
         p = {name: self.declare_parameter(name, default).value for name, default in NODE_PARAMETERS.items()}
         self.params = p
-        self.core = PolicyCore(PolicyConfig.from_mapping(values), heightmap_size_px(), p["heightmap_buffer"],
+        self.core = PolicyCore(PolicyConfig.from_mapping(values), heightmap_size_px(cell), p["heightmap_buffer"],
                                resolve_weights_path(p["weights"]), p["checkpoint_dir"], p["resume"])
-        self.get_logger().info(f"{self.core.config.architecture()} on {self.core.trainer.device}, "
-                               f"training={p['training']}, iteration {self.core.iteration}")
+        c = self.core.config
+        self.get_logger().info(f"{c.architecture()} on {self.core.trainer.device}, "
+                               f"training={p['training']}, iteration {self.core.iteration}; jaw opening "
+                               f"{c.jaw_opening_m} m, pad {c.jaw_pad_width_m} m, depth {c.jaw_grasp_depth_m} m")
         self.train_queue: "queue.Queue" = queue.Queue(maxsize=32)
         self.stop = threading.Event()
         qos = QoSProfile(depth=2)
@@ -70,8 +68,8 @@ class PolicyNode(Node):
                             callback_group=MutuallyExclusiveCallbackGroup())
         self.create_service(Trigger, "/vpg/reset_weights", self.reset_callback,
                             callback_group=MutuallyExclusiveCallbackGroup())
-        self.q_publishers = {PUSH: self.create_publisher(Image, "/vpg/q_maps/push", 1),
-                             GRASP: self.create_publisher(Image, "/vpg/q_maps/grasp", 1)}
+        self.q_publishers = {Primitive.PUSH: self.create_publisher(Image, "/vpg/q_maps/push", 1),
+                             Primitive.GRASP: self.create_publisher(Image, "/vpg/q_maps/grasp", 1)}
         self.trainer_thread = threading.Thread(target=self.training_loop, daemon=True)
         self.trainer_thread.start()
 
@@ -104,7 +102,7 @@ class PolicyNode(Node):
         o = a.pose.pose.orientation
         o.x, o.y, o.z, o.w = c.target.quaternion_xyzw
         response.success = True
-        response.message = f"{'explored' if c.explored else 'greedy'} {'grasp' if c.primitive == GRASP else 'push'}"
+        response.message = f"{'explored' if c.explored else 'greedy'} {Primitive(c.primitive).label}"
         response.best_push_q, response.best_grasp_q = c.best_push_q, c.best_grasp_q
         response.inference_ms = decision.inference_ms
         if self.params["publish_q_maps"]:

@@ -11,9 +11,8 @@ from typing import Optional
 
 import numpy as np
 
-PUSH = 0
-GRASP = 1
-PRIMITIVE_NAMES = {PUSH: "push", GRASP: "grasp"}
+from vpg_perception.task import Primitive
+
 
 
 @dataclasses.dataclass
@@ -46,8 +45,9 @@ class Transition:
                              f"and {self.height_hm.shape}")
         if self.next_color_hm.shape != self.color_hm.shape or self.next_height_hm.shape != self.height_hm.shape:
             raise ValueError("next heightmaps must have the same shape as the heightmaps before the action")
-        if self.primitive not in (PUSH, GRASP):
-            raise ValueError(f"primitive must be {PUSH} (push) or {GRASP} (grasp), got {self.primitive}")
+        if self.primitive not in tuple(Primitive):
+            raise ValueError(f"primitive must be {Primitive.PUSH.value} (push) or {Primitive.GRASP.value} (grasp), "
+                             f"got {self.primitive}")
         if not (0 <= self.row < rows and 0 <= self.col < cols):
             raise ValueError(f"pixel ({self.row}, {self.col}) lies outside the {rows}x{cols} heightmap")
         if not 0 <= self.rotation < num_rotations:

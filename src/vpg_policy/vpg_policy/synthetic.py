@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .records import GRASP, ActionChoice, Transition
+from vpg_perception.task import Primitive
+
+from .records import ActionChoice, Transition
 
 SIZE = 224
 BLOCK_PX = 20          # 4 cm at 2 mm cells
@@ -51,7 +53,7 @@ def grasp_transition(color: np.ndarray, height: np.ndarray, centre: tuple[int, i
     """The outcome of grasping at ``choice``: the block is gone after a success, untouched otherwise."""
     success = grasp_succeeds(centre, choice.row, choice.col)
     next_color, next_height = empty_scene(color.shape[0]) if success else (color, height)
-    return Transition(color, height, GRASP, choice.row, choice.col, choice.rotation, 1.0 if success else 0.0,
+    return Transition(color, height, Primitive.GRASP, choice.row, choice.col, choice.rotation, 1.0 if success else 0.0,
                       success, success, next_color, next_height), success
 
 
@@ -69,7 +71,7 @@ def grasp_learning_run(trainer, steps: int, workspace, resolution_m: float, seed
 
     def choose(color, height, masked):
         mask = object_mask(height, trainer.config.mask_height_m, dilation_px) if masked else None
-        return select_action(trainer.predict(color, height), height, workspace, resolution_m, [GRASP], mask=mask)
+        return select_action(trainer.predict(color, height), height, workspace, resolution_m, [Primitive.GRASP], mask=mask)
 
     def evaluate():
         rng = np.random.default_rng(10_000 + seed)

@@ -19,9 +19,12 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from vpg_perception import task
+from vpg_perception.task import Primitive
+
 from .config import PolicyConfig
 from .networks import QNetwork, build_network, heightmap_tensor
-from .records import GRASP, PUSH, Transition, TrainStepResult
+from .records import Transition, TrainStepResult
 from .replay import ReplayBuffer
 
 LOG = logging.getLogger(__name__)
@@ -41,9 +44,7 @@ def resolve_device(name: str) -> torch.device:
 
 def immediate_reward(transition: Transition) -> float:
     """The paper's reward from the outcome flags: 1 grasp success, 0.5 push with change, else 0."""
-    if transition.primitive == GRASP:
-        return 1.0 if transition.grasp_success else 0.0
-    return 0.5 if transition.change_detected else 0.0
+    return task.reward(transition.primitive, transition.grasp_success, transition.change_detected)
 
 
 def pixel_huber_loss(maps: torch.Tensor, row: int, col: int, label: float,
@@ -82,7 +83,7 @@ class Trainer:
         if transition.primitive not in self.network.primitives:
             raise ValueError(f"method {self.config.method} has no network for primitive {transition.primitive}")
         if self.config.method == "reactive":
-            flag = transition.change_detected if transition.primitive == PUSH else transition.grasp_success
+            flag = transition.change_detected if transition.primitive == Primitive.PUSH else transition.grasp_success
             return 1.0 if flag else 0.0
         if self.config.method == "grasping_only":
             return 1.0 if transition.grasp_success else 0.0
@@ -95,7 +96,7 @@ class Trainer:
     def executed_rotations(self, transition: Transition) -> list[int]:
         """The executed rotation, and for a grasp also the 180-degree one (symmetric jaws)."""
         rotations = [transition.rotation]
-        if transition.primitive == GRASP:
+        if transition.primitive == Primitive.GRASP:
             rotations.append((transition.rotation + self.config.num_rotations // 2) % self.config.num_rotations)
         return rotations
 

@@ -27,7 +27,7 @@ from vpg_sim_bridge.renderer import MirrorObject, MirrorRenderer, VisualSnapshot
 from vpg_sim_bridge.robot_urdf import UR5_JOINT_NAMES, GripperGeometry, ur5_rg2_urdf
 from vpg_sim_bridge.scenes import DropSettings, random_drop
 from vpg_sim_bridge.test_cases import PlacedObject, parse_test_case, shifted_arrangement
-from vpg_sim_bridge.trajectory_follower import (JointLimits, JointTrajectory, TrajectoryRejected,
+from vpg_sim_bridge.trajectory_follower import (FollowedTrajectory, JointLimits, TrajectoryRejected,
                                                 make_trajectory)
 
 LOG = logging.getLogger(__name__)
@@ -110,7 +110,7 @@ class SimCell:
         self._renderer: MirrorRenderer | None = None
         self._generation = 0
         self._objects: list[_Object] = []
-        self._trajectory: JointTrajectory | None = None
+        self._trajectory: FollowedTrajectory | None = None
         self._trajectory_start_s = 0.0
         self._steps = 0
         self._build_world()

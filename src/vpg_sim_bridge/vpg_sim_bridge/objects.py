@@ -1,9 +1,10 @@
 """The VPG block set: meshes re-centred on their bounding boxes, colours, masses, collision files.
 
-Meshes are read from the shared block folder (``/work/shared/vpg_objects`` or ``$VPG_OBJECTS_DIR``);
-re-centred copies and the arch's convex decomposition are cached under
-``$XDG_CACHE_HOME/vpg_sim_bridge`` (with the upstream licence beside them), keyed by the source
-file's content, so a changed mesh is re-processed. Nothing here needs PyBullet.
+Meshes are read from the block-set folder this package carries (``vpg_sim_bridge/vpg_objects``:
+the upstream VPG meshes and test cases, BSD 2-Clause, with their licence and README), or from
+``$VPG_OBJECTS_DIR`` where that is set; re-centred copies and the arch's convex decomposition are
+cached under ``$XDG_CACHE_HOME/vpg_sim_bridge`` (with the upstream licence beside them), keyed by
+the source file's content, so a changed mesh is re-processed. Nothing here needs PyBullet.
 """
 from __future__ import annotations
 
@@ -29,12 +30,27 @@ LICENCE_FILE = "LICENSE-vpg-BSD-2-Clause.txt"
 WOOD_DENSITY_KG_M3 = 600.0
 
 
+# Package data (setup.py's package_data), next to this module in the source tree and in an install.
+VENDORED_OBJECTS_DIR = pathlib.Path(__file__).resolve().parent / "vpg_objects"
+OBJECTS_DIR_ENV = "VPG_OBJECTS_DIR"
+
+
 def objects_dir() -> pathlib.Path:
-    """The shared block-set folder (``$VPG_OBJECTS_DIR`` or ``/work/shared/vpg_objects``)."""
-    path = pathlib.Path(os.environ.get("VPG_OBJECTS_DIR", "/work/shared/vpg_objects"))
-    if not (path / "blocks").is_dir():
-        raise FileNotFoundError(f"{path}/blocks not found: set VPG_OBJECTS_DIR to the VPG block-set folder")
-    return path
+    """The block-set folder: ``$VPG_OBJECTS_DIR`` where set (a copy with the same layout), else the
+    one this package carries (``VENDORED_OBJECTS_DIR``)."""
+    override = os.environ.get(OBJECTS_DIR_ENV)
+    if override:
+        path = pathlib.Path(override).expanduser()
+        if not (path / "blocks").is_dir():
+            raise FileNotFoundError(f"{OBJECTS_DIR_ENV}={override}: {path / 'blocks'} is not a folder; point "
+                                    f"{OBJECTS_DIR_ENV} at a VPG block-set folder (blocks/, test-cases/, "
+                                    f"test_case_frame_fit.json), or unset it to use {VENDORED_OBJECTS_DIR}")
+        return path
+    if not (VENDORED_OBJECTS_DIR / "blocks").is_dir():
+        raise FileNotFoundError(f"{VENDORED_OBJECTS_DIR / 'blocks'} is missing: this vpg_sim_bridge install lacks "
+                                f"its package data; reinstall it (`make setup`, or colcon build), or set "
+                                f"{OBJECTS_DIR_ENV} to a VPG block-set folder")
+    return VENDORED_OBJECTS_DIR
 
 
 def cache_dir() -> pathlib.Path:

@@ -3,6 +3,9 @@
 Orientation: ``R_world = Rx(A) @ Ry(B) @ Rz(C) @ P[mesh]`` with the per-mesh pre-rotation ``P`` of
 ``test_case_frame_fit.json``, applied to OBJ vertices relative to their bounding-box centre; the
 test-case frame is base_link. Positions are metres, angles radians.
+
+The 11 upstream files ship in the package's block-set folder (``test_cases_dir()``); a scene request
+names one of them by file name (``test-10-obj-00.txt``, or without ``.txt``) or gives any file's path.
 """
 from __future__ import annotations
 
@@ -15,6 +18,7 @@ import numpy as np
 from vpg_sim_bridge.objects import objects_dir
 
 FRAME_FIT_FILE = "test_case_frame_fit.json"
+TEST_CASES_SUBDIR = "test-cases"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,12 +55,39 @@ def load_frame_fit(path: pathlib.Path | None = None) -> dict[str, np.ndarray]:
             for mesh, entry in data["P_apply_to_obj_vertices_first"].items()}
 
 
+def test_cases_dir() -> pathlib.Path:
+    """The folder of the upstream test-case files (``test-cases/`` of ``objects.objects_dir()``)."""
+    return objects_dir() / TEST_CASES_SUBDIR
+
+
+# Its name starts with "test": a test module that imports it must not have pytest collect it.
+test_cases_dir.__test__ = False
+
+
+def resolve_test_case(name_or_path: str | pathlib.Path) -> pathlib.Path:
+    """The test-case file a request means: an existing file as given, else a bare file name (with or
+    without ``.txt``) looked up in ``test_cases_dir()``.
+
+    Why bare names: a node's ``test_case`` parameter and ``/sim/reset`` come from other processes and
+    machines, where the package's install path is not known to the caller.
+    """
+    path = pathlib.Path(name_or_path).expanduser()
+    if path.is_file():
+        return path
+    if len(path.parts) == 1:
+        folder = test_cases_dir()
+        for candidate in (folder / path.name, folder / f"{path.name}.txt"):
+            if candidate.is_file():
+                return candidate
+    names = ", ".join(p.name for p in upstream_test_cases()[:2])
+    raise FileNotFoundError(f"test case {name_or_path} not found: give a path to a test-case file, or the name of "
+                            f"one in {test_cases_dir()} (e.g. {names}, ...)")
+
+
 def parse_test_case(path: str | pathlib.Path, frame_fit: dict[str, np.ndarray] | None = None) -> list[PlacedObject]:
-    """Every object of a test-case file (parked ones too), in file order, named ``object_<line>``."""
-    path = pathlib.Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"test case {path} not found; give a path to an upstream test-case file "
-                                f"(e.g. {objects_dir() / 'test-cases' / 'test-10-obj-00.txt'})")
+    """Every object of a test-case file (parked ones too), in file order, named ``object_<line>``;
+    ``path`` as ``resolve_test_case`` takes it."""
+    path = resolve_test_case(path)
     frame_fit = frame_fit if frame_fit is not None else load_frame_fit()
     objects = []
     for number, line in enumerate(path.read_text().splitlines()):
@@ -102,4 +133,4 @@ def shifted_arrangement(placed: list[PlacedObject], seed: int, max_shift_m: floa
 
 def upstream_test_cases() -> list[pathlib.Path]:
     """The 11 upstream test-case files, sorted."""
-    return sorted((objects_dir() / "test-cases").glob("test-10-obj-*.txt"))
+    return sorted(test_cases_dir().glob("test-10-obj-*.txt"))

@@ -45,7 +45,7 @@ def reorder_to(names: Sequence[str], expected: Sequence[str], values: np.ndarray
 
 
 @dataclasses.dataclass
-class JointTrajectory:
+class FollowedTrajectory:
     """A validated trajectory relative to its start: times (N+1,) s from 0, positions (N+1, J) rad."""
 
     times_s: np.ndarray
@@ -78,7 +78,7 @@ class JointTrajectory:
 
 
 def make_trajectory(start_positions: np.ndarray, times_s: Sequence[float], positions: np.ndarray,
-                    limits: JointLimits, velocities: np.ndarray | None = None) -> JointTrajectory:
+                    limits: JointLimits, velocities: np.ndarray | None = None) -> FollowedTrajectory:
     """Validate a trajectory (joint order of ``limits``) and prepend the start state at time 0.
 
     Raises TrajectoryRejected for: no points, shape mismatches, non-finite values, times that are
@@ -123,4 +123,4 @@ def make_trajectory(start_positions: np.ndarray, times_s: Sequence[float], posit
         all_times = np.concatenate([[0.0], times])
         all_positions = np.vstack([start, positions])
         all_velocities = None if velocities is None else np.vstack([np.zeros((1, joints)), velocities])
-    return JointTrajectory(all_times, all_positions, all_velocities)
+    return FollowedTrajectory(all_times, all_positions, all_velocities)

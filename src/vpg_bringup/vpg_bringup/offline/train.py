@@ -48,7 +48,7 @@ def held_out_metrics(trainer, samples) -> dict:
     """TD Huber loss and outcome-ranking AUCs of ``trainer``'s network on ``samples`` (BagSample)."""
     import torch
     from vpg_policy.networks import heightmap_tensor
-    from vpg_policy.records import GRASP, PUSH
+    from vpg_perception.task import Primitive
 
     losses, q_grasp, y_grasp, q_push, y_push = [], [], [], [], []
     trainer.network.eval()
@@ -63,10 +63,10 @@ def held_out_metrics(trainer, samples) -> dict:
         error = abs(q - label)
         delta = trainer.config.huber_delta
         losses.append(0.5 * error ** 2 / delta if error < delta else error - 0.5 * delta)
-        if t.primitive == GRASP:
+        if t.primitive == Primitive.GRASP:
             q_grasp.append(q)
             y_grasp.append(bool(t.grasp_success))
-        elif t.primitive == PUSH:
+        elif t.primitive == Primitive.PUSH:
             q_push.append(q)
             y_push.append(bool(t.change_detected))
     return {"samples": len(losses), "td_huber_loss": float(np.mean(losses)) if losses else math.nan,
@@ -75,7 +75,7 @@ def held_out_metrics(trainer, samples) -> dict:
 
 
 def make_trainer(args):
-    from vpg_bringup.inprocess_loop import make_policy_config
+    from vpg_bringup.policy_settings import make_policy_config
     from vpg_policy.checkpoint import load_checkpoint, read_checkpoint
     from vpg_policy.config import PolicyConfig
     from vpg_policy.trainer import Trainer
@@ -93,7 +93,7 @@ def make_trainer(args):
 
 
 def train_offline(args) -> int:
-    from vpg_bringup.offline_bags import load_bags
+    from vpg_bringup.offline.bags import load_bags
     from vpg_policy.checkpoint import save_checkpoint
 
     args.out.mkdir(parents=True, exist_ok=True)

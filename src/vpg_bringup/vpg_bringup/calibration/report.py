@@ -13,7 +13,7 @@ import numpy as np
 from vpg_perception.calibration import CalibrationResult, pose_difference
 from vpg_perception.cell_config import pose_to_matrix
 
-from .calibrate_procedure import PointRecord
+from .procedure import PointRecord
 
 
 def summary(records: Sequence[PointRecord], result: CalibrationResult | None, prior_pose: Sequence[float],

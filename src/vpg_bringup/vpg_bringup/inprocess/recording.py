@@ -43,7 +43,7 @@ class InProcessRecorder:
         self._written.add(hm.stamp_ns)
 
     def write_step(self, step, choice) -> None:
-        """Both heightmaps of ``step`` (an inprocess_cell.CellStep) and its Transition message."""
+        """Both heightmaps of ``step`` (an ``episode.EpisodeStep`` from InProcessCell) and its Transition message."""
         from rclpy.serialization import serialize_message
         from vpg_interfaces.msg import Action, Transition
         self.write_heightmap(step.before)

@@ -1,7 +1,7 @@
 """Both paths on one seeded scene: the node graph (sim_node, heightmap_node, policy_node,
 executor_node) and the in-process wiring of the same libraries, greedy with the same weights.
 
-Returns the transitions of each side so a test (and ``python -m vpg_bringup.inprocess_compare``)
+Returns the transitions of each side so a test (and ``python -m vpg_bringup.inprocess.compare``)
 can check they agree: same primitive and rotation, the action cell within ``cell_tolerance_px``
 (the graph renders its heightmap a few simulated milliseconds later than the in-process path,
 so sub-millimetre settling may move an argmax by a cell), the same grasp success, change and reward.
@@ -26,26 +26,33 @@ class PathStep:
     reward: float
 
 
+def _recorder(out: list[PathStep]):
+    def on_step(record, step, decision) -> None:
+        out.append(PathStep(int(decision.primitive), int(decision.row), int(decision.col), int(decision.rotation),
+                            bool(step.grasp_success), bool(step.change_detected), float(step.reward)))
+    return on_step
+
+
 def inprocess_steps(weights: pathlib.Path, method: str, num_objects: int, seed: int, steps: int) -> list[PathStep]:
-    from vpg_bringup.inprocess_cell import InProcessCell
-    from vpg_bringup.inprocess_evaluate import checkpoint_config
-    from vpg_bringup.inprocess_loop import InProcessPolicy, run_episode
+    from vpg_bringup.episode import run_episode
+    from vpg_bringup.inprocess.cell import InProcessCell
+    from vpg_bringup.inprocess.policy import InProcessPolicy
+    from vpg_bringup.policy_settings import checkpoint_config
     policy = InProcessPolicy(checkpoint_config(weights, method), weights=weights, reuse_forward=False)
     out: list[PathStep] = []
     with InProcessCell() as cell:
         run_episode(cell, policy, "compare", num_objects, "", seed, explore=False, train=False, reset_weights=True,
-                    max_actions=steps, on_step=lambda rec, o, step, c: out.append(PathStep(
-                        int(c.primitive), int(c.row), int(c.col), int(c.rotation), bool(step.grasp_success),
-                        bool(step.change_detected), float(step.reward))))
+                    max_actions=steps, on_step=_recorder(out))
     return out
 
 
 def graph_steps(weights: pathlib.Path, method: str, num_objects: int, seed: int, steps: int,
                 log_stream=None) -> list[PathStep]:
-    from vpg_bringup.graph_client import GraphClient
-    from vpg_bringup.graph_process import launched_graph
-    from vpg_bringup.inprocess_evaluate import checkpoint_config
-    from vpg_bringup.run_loop import run_episode
+    from vpg_bringup.episode import run_episode
+    from vpg_bringup.graph.backend import GraphAgent, GraphCell
+    from vpg_bringup.graph.client import GraphClient
+    from vpg_bringup.graph.process import launched_graph
+    from vpg_bringup.policy_settings import checkpoint_config
     config = checkpoint_config(weights, method)
     params = [f"policy_node:weights={weights.resolve()}", f"policy_node:method={config.method}",
               "policy_node:training=false", f"policy_node:use_object_mask={str(config.use_object_mask).lower()}",
@@ -55,20 +62,8 @@ def graph_steps(weights: pathlib.Path, method: str, num_objects: int, seed: int,
         client = GraphClient()
         try:
             client.wait_for_graph(timeout_s=180)
-            actions = []
-            original_select = client.select
-
-            def select(*args, **kwargs):
-                response = original_select(*args, **kwargs)
-                actions.append(response.action)
-                return response
-
-            client.select = select
-            run_episode(client, "compare", num_objects, "", seed, explore=False, reset_weights=True,
-                        max_actions=steps, on_step=lambda rec, o: out.append(PathStep(
-                            int(actions[-1].primitive), int(actions[-1].pixel_row), int(actions[-1].pixel_col),
-                            int(actions[-1].rotation_index), bool(o.grasp_success), bool(o.change_detected),
-                            float(o.reward))))
+            run_episode(GraphCell(client), GraphAgent(client), "compare", num_objects, "", seed, explore=False,
+                        train=False, reset_weights=True, max_actions=steps, on_step=_recorder(out))
         finally:
             client.close()
     return out
@@ -81,7 +76,7 @@ def agree(a: PathStep, b: PathStep, cell_tolerance_px: int = 2) -> bool:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m vpg_bringup.inprocess_compare", description=__doc__)
+    parser = argparse.ArgumentParser(prog="python -m vpg_bringup.inprocess.compare", description=__doc__)
     parser.add_argument("--weights", type=pathlib.Path, required=True)
     parser.add_argument("--method", default="vpg")
     parser.add_argument("--objects", type=int, default=3)

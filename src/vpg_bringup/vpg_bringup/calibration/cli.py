@@ -67,7 +67,7 @@ def load_inputs(args):
     from vpg_perception.calibration_target import CheckerboardTarget, target_from_parameters
     from vpg_perception.cell_config import CellConfig, find_config_dir, read_node_parameters
 
-    from .calibrate_procedure import CalibrationSettings
+    from .procedure import CalibrationSettings
 
     path = args.config or find_config_dir() / "sim_cell.yaml"
     shared = read_node_parameters(path)
@@ -94,7 +94,7 @@ def run_inprocess(args, shared, cell, executor, settings, progress):
     from vpg_sim_bridge.camera import depth_to_millimetres
     from vpg_sim_bridge.cell import SimCell
 
-    from .calibrate_procedure import collect_points
+    from .procedure import collect_points
 
     sim = SimCell(cell, shared_params=shared, calibration_target=settings.target,
                   true_camera_pose=args.true_camera_pose)
@@ -114,8 +114,8 @@ def run_inprocess(args, shared, cell, executor, settings, progress):
 def run_graph(args, shared, cell, executor, settings, progress):
     from vpg_executor.motion import Arm
 
-    from .calibrate_procedure import collect_points
-    from .calibrate_ros import SpinningNode
+    from .procedure import collect_points
+    from .ros import SpinningNode
 
     with SpinningNode(executor, bool(shared.get("use_sim_time", False)), cell.camera.intrinsics) as node:
         node.wait_ready(args.wait_s)
@@ -139,8 +139,8 @@ def main(argv: list[str] | None = None) -> int:
     from vpg_perception.calibration import CalibrationError
     from vpg_perception.config_writer import write_calibration
 
-    from . import calibrate_report as report
-    from .calibrate_procedure import grid_summary, solve
+    from . import report
+    from .procedure import grid_summary, solve
 
     points = settings.grid()
     print(f"calibrating {path} ({'in-process cell' if args.inprocess else 'over the robot and camera topics'}): "

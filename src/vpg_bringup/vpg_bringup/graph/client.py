@@ -1,6 +1,6 @@
 """The supervisor's view of a running graph: reset the cell, ask the policy, execute, observe.
 
-Used by ``vpg evaluate`` / ``vpg train`` / ``vpg demo``. It only talks the DESIGN.md interfaces,
+Used by ``graph.backend`` (the graph's Cell and Agent). It only talks the docs/design.md interfaces,
 so it drives the simulated and the real graph alike (the real one has no /sim/reset).
 """
 from __future__ import annotations
@@ -18,7 +18,9 @@ from vpg_interfaces.action import ExecutePrimitive
 from vpg_interfaces.msg import SceneState
 from vpg_interfaces.srv import ResetScene, SelectAction
 
-from vpg_bringup.episode import StepOutcome
+from vpg_perception.task import Primitive
+
+from vpg_bringup.episode import EpisodeStep
 
 
 class GraphUnavailable(RuntimeError):
@@ -120,7 +122,7 @@ class GraphClient:
                 raise GraphUnavailable(f"/vpg/select_action gave no action on a fresh heightmap: {response.message}")
             time.sleep(0.05)
 
-    def execute(self, action, timeout_s: float = 180.0) -> StepOutcome:
+    def execute(self, action, timeout_s: float = 180.0) -> EpisodeStep:
         goal = ExecutePrimitive.Goal(action=action)
         send = self.execute_client.send_goal_async(goal)
         deadline = time.monotonic() + timeout_s
@@ -130,7 +132,7 @@ class GraphClient:
             time.sleep(0.005)
         handle = send.result()
         if not handle.accepted:
-            return StepOutcome(action.primitive, False, False, 0.0, ok=False, message="goal rejected")
+            return EpisodeStep(Primitive.parse(action.primitive), False, False, 0.0, ok=False, message="goal rejected")
         result_future = handle.get_result_async()
         while not result_future.done():
             if time.monotonic() > deadline:
@@ -140,7 +142,7 @@ class GraphClient:
         result = result_future.result().result
         with self._lock:
             objects_left = self.objects_left
-        return StepOutcome(primitive=action.primitive, grasp_success=result.grasp_success,
+        return EpisodeStep(primitive=Primitive.parse(action.primitive), grasp_success=result.grasp_success,
                            change_detected=result.change_detected, reward=result.reward,
-                           objects_left=objects_left, explored=action.explored, q_value=action.q_value,
-                           ok=result.success, message=result.message)
+                           objects_left=objects_left, ok=result.success, message=result.message,
+                           gripper_width_m=result.gripper_width)

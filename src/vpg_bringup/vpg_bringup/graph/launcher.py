@@ -20,8 +20,8 @@ import threading
 
 import yaml
 
-from vpg_bringup.graph_file import GraphFileError, GraphSpec, NodeSpec, load_graph, resolve_graph_path
-from vpg_bringup.process_supervisor import ChildSpec, ProcessSupervisor
+from vpg_bringup.graph.graph_file import GraphFileError, GraphSpec, NodeSpec, load_graph, resolve_graph_path
+from vpg_bringup.graph.process_supervisor import ChildSpec, ProcessSupervisor
 from vpg_perception.cell_config import find_config_dir
 
 FASTDDS_PROFILE = "fastdds_shm.xml"
@@ -31,7 +31,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="vpg launch", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="examples:\n  vpg launch sim\n  vpg launch sim --record demo --test-case "
-               "../shared/vpg_objects/test-cases/test-10-obj-00.txt\n  vpg launch sim --isolated --nodes sim_node,heightmap_node")
+               "src/vpg_sim_bridge/vpg_sim_bridge/vpg_objects/test-cases/test-10-obj-00.txt\n"
+               "  vpg launch sim --isolated --nodes sim_node,heightmap_node")
     parser.add_argument("graph", help="graph name under config/graphs (sim, real, ...) or a graph YAML path")
     parser.add_argument("--record", metavar="NAME", help="record the run to <repo>/bags/NAME.mcap (executor_node)")
     parser.add_argument("--test-case", metavar="FILE", help="start the simulated cell with this upstream test case")

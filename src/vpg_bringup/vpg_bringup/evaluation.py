@@ -1,0 +1,152 @@
+"""Test runs and their reports, for either backend: the scenarios, the runs (``episode.run_episode``
+greedy, weights reset before each), the paper's metrics and evaluation.{json,md,png}.
+
+The metrics follow the original VPG code (evaluate.py): completion = complete runs / runs; grasp
+success = mean over complete runs of successes / grasp attempts; action efficiency = mean over
+complete runs of N / actions.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import pathlib
+import sys
+import time
+from typing import Iterable, NamedTuple
+
+from vpg_bringup.episode import Agent, Cell, RunRecord, run_episode
+
+
+class Scenario(NamedTuple):
+    """A named scene source: a seeded random drop of ``num_objects``, or a ``test_case`` file."""
+
+    name: str
+    num_objects: int
+    test_case: str
+
+
+def test_case_dir() -> pathlib.Path:
+    """The 11 upstream test cases shipped with vpg_sim_bridge ($VPG_OBJECTS_DIR overrides)."""
+    from vpg_sim_bridge.test_cases import test_cases_dir
+    return test_cases_dir()
+
+
+def scenarios(random_objects: int | None, test_cases: pathlib.Path | None, max_cases: int | None = None,
+              default_random: int = 30) -> list[Scenario]:
+    """Random scenes and/or test-case files; with neither given, random-30 and the shipped test cases."""
+    out = []
+    use_defaults = random_objects is None and test_cases is None
+    if random_objects is not None or use_defaults:
+        n = random_objects if random_objects is not None else default_random
+        out.append(Scenario(f"random-{n}", n, ""))
+    if test_cases is not None or use_defaults:
+        folder = pathlib.Path(test_cases or test_case_dir())
+        files = sorted(folder.glob("*.txt"))
+        if not files:
+            raise FileNotFoundError(f"no test-case .txt files in {folder}")
+        for path in files[:max_cases] if max_cases else files:
+            out.append(Scenario(path.stem, 0, str(path.resolve())))
+    return out
+
+
+def evaluate(cell: Cell, agent: Agent, scenario_list: Iterable[Scenario], runs: int, seed: int,
+             max_no_change: int = 10, progress=sys.stderr) -> dict[str, list[RunRecord]]:
+    """``runs`` test runs per scenario, run i with seed ``seed + i``; a progress line per run."""
+    scenario_list = list(scenario_list)
+    records: dict[str, list[RunRecord]] = {}
+    total = len(scenario_list) * runs
+    started = time.monotonic()
+    done = 0
+    for name, num_objects, test_case in scenario_list:
+        for i in range(runs):
+            record = run_episode(cell, agent, name, num_objects, test_case, seed + i, explore=False, train=False,
+                                 reset_weights=True, max_no_change=max_no_change)
+            records.setdefault(name, []).append(record)
+            done += 1
+            eta = (time.monotonic() - started) / done * (total - done)
+            print(f"[evaluate {done}/{total}, ETA {eta / 60:.1f} min] {name} seed {seed + i}: "
+                  f"{record.grasp_successes}/{record.num_objects} objects in {record.actions} actions "
+                  f"({record.grasp_attempts} grasps), {record.end_reason}", file=progress, flush=True)
+    return records
+
+
+@dataclasses.dataclass
+class ScenarioMetrics:
+    scenario: str
+    runs: int
+    complete_runs: int
+    completion: float
+    grasp_success: float
+    action_efficiency: float
+    grasp_attempts: int
+    grasp_successes: int
+    actions: int
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def scenario_metrics(scenario: str, records: Iterable[RunRecord]) -> ScenarioMetrics:
+    """The paper's three metrics, in percent, over the runs of one scenario."""
+    records = list(records)
+    complete = [r for r in records if r.complete]
+    grasp_rates = [r.grasp_successes / r.grasp_attempts for r in complete if r.grasp_attempts]
+    efficiencies = [r.num_objects / r.actions for r in complete if r.actions]
+    return ScenarioMetrics(
+        scenario=scenario,
+        runs=len(records),
+        complete_runs=len(complete),
+        completion=100.0 * len(complete) / len(records) if records else 0.0,
+        grasp_success=100.0 * sum(grasp_rates) / len(grasp_rates) if grasp_rates else 0.0,
+        action_efficiency=100.0 * sum(efficiencies) / len(efficiencies) if efficiencies else 0.0,
+        grasp_attempts=sum(r.grasp_attempts for r in records),
+        grasp_successes=sum(r.grasp_successes for r in records),
+        actions=sum(r.actions for r in records),
+    )
+
+
+def markdown_table(rows: Iterable[tuple[str, ScenarioMetrics]]) -> str:
+    lines = ["| method | scenario | runs | completion % | grasp success % | action efficiency % |",
+             "|---|---|---:|---:|---:|---:|"]
+    for method, m in rows:
+        lines.append(f"| {method} | {m.scenario} | {m.runs} | {m.completion:.1f} | {m.grasp_success:.1f} | "
+                     f"{m.action_efficiency:.1f} |")
+    return "\n".join(lines)
+
+
+def write_reports(out: pathlib.Path, method: str, records: dict[str, list[RunRecord]], extra: dict) -> dict:
+    """evaluation.json (summary, metrics, every run), evaluation.md (the table), evaluation.png."""
+    out.mkdir(parents=True, exist_ok=True)
+    metrics = {name: scenario_metrics(name, runs) for name, runs in records.items()}
+    summary = {
+        "method": method,
+        **extra,
+        "scenarios": {name: m.as_dict() for name, m in metrics.items()},
+        "runs": {name: [r.as_dict() for r in runs] for name, runs in records.items()},
+    }
+    (out / "evaluation.json").write_text(json.dumps(summary, indent=2))
+    table = markdown_table((method, m) for m in metrics.values())
+    (out / "evaluation.md").write_text(f"# Evaluation ({method})\n\n{table}\n")
+    plot_metrics(out / "evaluation.png", method, metrics)
+    return summary
+
+
+def plot_metrics(path: pathlib.Path, method: str, metrics: dict[str, ScenarioMetrics]) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    names = list(metrics)
+    fig, ax = plt.subplots(figsize=(max(6, 0.7 * len(names) + 3), 4))
+    width = 0.27
+    for k, (key, label) in enumerate([("completion", "completion"), ("grasp_success", "grasp success"),
+                                      ("action_efficiency", "action efficiency")]):
+        ax.bar([i + (k - 1) * width for i in range(len(names))], [getattr(metrics[n], key) for n in names],
+               width, label=label)
+    ax.set_xticks(range(len(names)), names, rotation=45, ha="right")
+    ax.set_ylabel("%")
+    ax.set_ylim(0, 105)
+    ax.set_title(f"VPG-ROS evaluation: {method}")
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

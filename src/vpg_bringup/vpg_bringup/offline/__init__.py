@@ -1,0 +1,1 @@
+"""``vpg train --bags``: training and scoring from recorded MCAP bags."""
