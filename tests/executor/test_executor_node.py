@@ -119,6 +119,20 @@ def test_node_defaults_are_the_sim_cell_values():
     assert {name: defaults[name] for name in params} == params
 
 
+@pytest.mark.parametrize("cell_file", ["sim_cell.yaml", "real_cell.yaml"])
+def test_each_cell_file_gives_every_executor_setting(cell_file):
+    # A setting the file left out would run the real cell on the built-in sim value.
+    import dataclasses
+    from vpg_executor.config import executor_parameters
+
+    params = executor_parameters(CONFIG, cell_file)
+    # The trajectory sample rate is the UR controller's on both cells, not a cell setting.
+    assert {f.name for f in dataclasses.fields(ExecutorConfig)} - set(params) == {"sample_rate_hz"}
+    config = ExecutorConfig.from_parameters(params)
+    assert (config.gripper_open_width_m, config.grasp_depth_m) == \
+        ((0.08, 0.03) if cell_file == "sim_cell.yaml" else (0.1, 0.04))
+
+
 def node_parameters(rclpy_node, node_name, names):
     from rclpy.parameter import parameter_value_to_python
     from rclpy.parameter_client import AsyncParameterClient

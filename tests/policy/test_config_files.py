@@ -3,8 +3,8 @@ the jaw of the grasp check is the cell's (the executor's), on the sim cell and o
 import pytest
 
 from conftest import CONFIG
-from vpg_executor.config import ExecutorConfig
-from vpg_perception.cell_config import BUILTIN_SIM_CELL, read_node_parameters
+from vpg_executor.config import ExecutorConfig, executor_parameters
+from vpg_perception.cell_config import BUILTIN_SIM_CELL
 from vpg_policy.config import (CELL_JAW_PARAMETERS, PolicyConfig, field_defaults, heightmap_size_px,
                                policy_parameters)
 
@@ -28,7 +28,7 @@ def test_sim_cell_policy_parameters_keep_todays_jaw():
     config = PolicyConfig.from_mapping(params)
     assert config == PolicyConfig()
     assert (config.jaw_opening_m, config.jaw_grasp_depth_m, config.jaw_pad_width_m) == (0.08, 0.03, 0.03)
-    executor = ExecutorConfig.from_parameters(read_node_parameters(CONFIG / "sim_cell.yaml", "executor_node"))
+    executor = ExecutorConfig.from_parameters(executor_parameters(CONFIG))
     assert (executor.gripper_open_width_m, executor.grasp_depth_m) == (0.08, 0.03)
     assert heightmap_size_px(params) == 224
 
@@ -36,7 +36,7 @@ def test_sim_cell_policy_parameters_keep_todays_jaw():
 def test_real_cell_policy_follows_the_real_executor_jaw():
     params = policy_parameters(CONFIG, "real_cell.yaml")
     config = PolicyConfig.from_mapping(params)
-    executor = ExecutorConfig.from_parameters(read_node_parameters(CONFIG / "real_cell.yaml", "executor_node"))
+    executor = ExecutorConfig.from_parameters(executor_parameters(CONFIG, "real_cell.yaml"))
     assert (executor.gripper_open_width_m, executor.grasp_depth_m) == (0.1, 0.04)
     assert config.jaw_opening_m == executor.gripper_open_width_m
     assert config.jaw_grasp_depth_m == executor.grasp_depth_m

@@ -9,11 +9,13 @@ so there is one copy of them. Metres, radians, seconds.
 from __future__ import annotations
 
 import dataclasses
+import os
+import pathlib
 from typing import Any, Mapping
 
 import numpy as np
 
-from vpg_perception.cell_config import BUILTIN_SIM_CELL
+from vpg_perception.cell_config import BUILTIN_SIM_CELL, read_node_parameters
 
 
 @dataclasses.dataclass(frozen=True)
@@ -136,3 +138,11 @@ class ExecutorConfig:
         """Name -> default, for declaring the ROS parameters (tuples become lists)."""
         return {f.name: (list(f.default) if isinstance(f.default, tuple) else f.default)
                 for f in dataclasses.fields(cls)}
+
+
+def executor_parameters(config_dir: str | os.PathLike, cell_file: str = "sim_cell.yaml") -> dict[str, Any]:
+    """The parameters executor_node sees in the graph (``--params-file`` the cell file), without ROS:
+    the cell file's ``/**`` section overlaid with its ``executor_node`` section. ``cell_file``: a
+    name in ``config_dir`` (or a path). ``ExecutorConfig.from_parameters`` and
+    ``CellConfig.from_parameters`` both take the result."""
+    return read_node_parameters(pathlib.Path(config_dir) / cell_file, "executor_node")

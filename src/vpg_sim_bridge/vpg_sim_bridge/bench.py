@@ -91,15 +91,15 @@ def render_baseline(objects: int, seed: int, frames: int) -> dict:
         cell.close()
 
 
-def bench_env() -> dict:
-    env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(200 + os.getpid() % 30)   # private, and outside the tests' 100-199
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+def bench_env(domain_id: int) -> dict:
+    """The environment of sim_node (and, where unset, of this process's DDS): ``domain_id``, this
+    machine only, the repository's shared-memory transport profile."""
+    env = {"ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     try:
         from vpg_perception.cell_config import find_config_dir
         profile = find_config_dir() / "fastdds_shm.xml"
         if profile.is_file():
-            env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(profile))
+            env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
     except FileNotFoundError:
         pass
     return env
@@ -146,10 +146,24 @@ def _window(executor, frames: _Frames, seconds: float) -> dict:
             "skipped": int(frames.diagnostics.get("frames_skipped", 0)) - skipped_before}
 
 
+def _stop(child: subprocess.Popen) -> None:
+    if child.poll() is None:
+        child.send_signal(signal.SIGINT)
+    try:
+        child.wait(timeout=20)
+    except subprocess.TimeoutExpired:
+        os.killpg(child.pid, signal.SIGKILL)
+        child.wait()
+
+
 def node_windows(objects: int, seed: int, seconds: float, start_timeout_s: float,
                  camera_rate_hz: float | None = None) -> dict:
     """Start sim_node, then count colour frames with the arm at rest and while it sweeps."""
-    os.environ.update(bench_env())
+    domain_id = 200 + os.getpid() % 30   # private, and outside the tests' 100-199
+    env = bench_env(domain_id)
+    for name in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE"):
+        if name in env:
+            os.environ.setdefault(name, env[name])   # the domain goes to rclpy.init, not the environment
     import rclpy
     from builtin_interfaces.msg import Duration
     from diagnostic_msgs.msg import DiagnosticArray
@@ -166,26 +180,27 @@ def node_windows(objects: int, seed: int, seconds: float, start_timeout_s: float
     config = find_config_dir() / "sim_cell.yaml"
     node_params = {**NODE_DEFAULTS, **read_node_parameters(config, "sim_node")}
     shared = {**shared_defaults(), **read_node_parameters(config)}
-    scratch = None
-    if camera_rate_hz is not None:
-        # A -p value is a "/**" value, which the file's sim_node section beats: change the file.
-        document = yaml.safe_load(config.read_text())
-        document["sim_node"]["ros__parameters"]["camera_rate_hz"] = node_params["camera_rate_hz"] = float(camera_rate_hz)
-        scratch = tempfile.NamedTemporaryFile("w", prefix="vpg_bench_camera_", suffix=".yaml", delete=False)
-        with scratch:
-            yaml.safe_dump(document, scratch)
-        config = pathlib.Path(scratch.name)
-    child = subprocess.Popen([str(exe), "--ros-args", "--params-file", str(config),
-                              "-p", f"default_num_objects:={objects}", "-p", f"seed:={seed}"],
-                             env=dict(os.environ), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                             start_new_session=True)
+    scratch, child = None, None
     context = rclpy.context.Context()
-    rclpy.init(context=context)
+    rclpy.init(context=context, domain_id=domain_id)
     node = rclpy.create_node("vpg_bench_camera", context=context)
     executor = rclpy.executors.SingleThreadedExecutor(context=context)
     executor.add_node(node)
     frames = _Frames()
     try:
+        if camera_rate_hz is not None:
+            # A -p value is a "/**" value, which the file's sim_node section beats: change the file.
+            document = yaml.safe_load(config.read_text())
+            node_params["camera_rate_hz"] = float(camera_rate_hz)
+            document["sim_node"]["ros__parameters"]["camera_rate_hz"] = float(camera_rate_hz)
+            scratch = tempfile.NamedTemporaryFile("w", prefix="vpg_bench_camera_", suffix=".yaml", delete=False)
+            with scratch:
+                yaml.safe_dump(document, scratch)
+            config = pathlib.Path(scratch.name)
+        child = subprocess.Popen([str(exe), "--ros-args", "--params-file", str(config),
+                                  "-p", f"default_num_objects:={objects}", "-p", f"seed:={seed}"],
+                                 env={**os.environ, **env}, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                 start_new_session=True)
         node.create_subscription(Image, COLOR_TOPIC, frames.color_callback,
                                  QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE))
         node.create_subscription(DiagnosticArray, "/diagnostics", frames.diagnostics_callback, 10)
@@ -226,13 +241,8 @@ def node_windows(objects: int, seed: int, seconds: float, start_timeout_s: float
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=context)
-        if child.poll() is None:
-            child.send_signal(signal.SIGINT)
-        try:
-            child.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(child.pid, signal.SIGKILL)
-            child.wait()
+        if child is not None:
+            _stop(child)
         if scratch is not None:
             os.unlink(scratch.name)
 

@@ -30,12 +30,12 @@ FASTDDS_PROFILE = "fastdds_shm.xml"
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="vpg launch", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="examples:\n  vpg launch sim\n  vpg launch sim --record demo --test-case "
-               "src/vpg_sim_bridge/vpg_sim_bridge/vpg_objects/test-cases/test-10-obj-00.txt\n"
+        epilog="examples:\n  vpg launch sim\n  vpg launch sim --record demo --test-case test-10-obj-00.txt\n"
                "  vpg launch sim --isolated --nodes sim_node,heightmap_node")
     parser.add_argument("graph", help="graph name under config/graphs (sim, real, ...) or a graph YAML path")
     parser.add_argument("--record", metavar="NAME", help="record the run to <repo>/bags/NAME.mcap (executor_node)")
-    parser.add_argument("--test-case", metavar="FILE", help="start the simulated cell with this upstream test case")
+    parser.add_argument("--test-case", metavar="FILE", help="start the simulated cell with this upstream test case "
+                        "(a file, or the name of a shipped one such as test-10-obj-03.txt)")
     parser.add_argument("--param", "-p", action="append", default=[], metavar="NODE:NAME=VALUE",
                         help="override one node parameter (repeatable), e.g. policy_node:device=cuda")
     parser.add_argument("--nodes", help="comma-separated subset of the graph's nodes to start")
@@ -94,7 +94,10 @@ def child_specs(graph: GraphSpec, args: argparse.Namespace, config_dir: pathlib.
         overrides.setdefault("executor_node", {}).update(record=True, record_name=args.record,
                                                          record_dir=str(config_dir.parent / "bags"))
     if args.test_case:
-        overrides.setdefault("sim_node", {})["test_case"] = str(pathlib.Path(args.test_case).resolve())
+        # A file here is passed as an absolute path (the nodes run elsewhere); anything else, such as
+        # a shipped case's bare name, goes to sim_node as given, which resolves it.
+        case = pathlib.Path(args.test_case)
+        overrides.setdefault("sim_node", {})["test_case"] = str(case.resolve()) if case.exists() else args.test_case
     selected = graph.nodes
     if args.nodes:
         wanted = [n.strip() for n in args.nodes.split(",") if n.strip()]
