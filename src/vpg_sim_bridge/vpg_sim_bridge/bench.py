@@ -32,7 +32,7 @@ COLOR_TOPIC = "/camera/camera/color/image_raw"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="bench/camera.py", description=__doc__,
+    parser = argparse.ArgumentParser(prog="vpg bench camera", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seconds", type=float, default=10.0, help="wall-clock length of each window (default 10)")
     parser.add_argument("--objects", type=int, default=10, help="objects dropped in the scene (default 10)")
