@@ -27,10 +27,11 @@ def repo_root() -> pathlib.Path:
 
 
 def policy_defaults() -> dict:
-    """policy_node's parameters from config/policy.yaml (empty when the file is absent)."""
-    from vpg_perception.cell_config import find_config_dir, read_node_parameters
-    path = find_config_dir() / "policy.yaml"
-    return read_node_parameters(path, "policy_node") if path.is_file() else {}
+    """The parameters policy_node sees in the simulated graph: the cell geometry and gripper from
+    config/sim_cell.yaml's ``/**``, then config/policy.yaml's policy_node section."""
+    from vpg_perception.cell_config import find_config_dir
+    from vpg_policy.config import policy_parameters
+    return policy_parameters(find_config_dir())
 
 
 def default_weights(method: str) -> pathlib.Path:
@@ -60,7 +61,7 @@ def make_policy_config(method: str, seed: int, overrides: Optional[dict] = None)
 
 
 def checkpoint_config(weights: pathlib.Path, method: str):
-    """PolicyConfig stored in ``weights`` (CPU), test-time settings it lacks from config/policy.yaml;
+    """PolicyConfig stored in ``weights`` (CPU), test-time settings it lacks from the config files;
     ValueError when it was trained for another method, CheckpointError when it cannot be read."""
     from vpg_policy.checkpoint import read_checkpoint
     from vpg_policy.config import PolicyConfig
@@ -68,8 +69,8 @@ def checkpoint_config(weights: pathlib.Path, method: str):
     if stored.get("method") != METHOD_NAMES[method]:
         raise ValueError(f"{weights} holds a {stored.get('method')} policy, not {METHOD_NAMES[method]}: "
                          "pass --method to match, or other --weights")
-    # A test-time setting the checkpoint does not store comes from config/policy.yaml, as policy_node
-    # takes it from its parameter file on the graph path.
+    # A test-time setting the checkpoint does not store comes from the config files, as policy_node
+    # takes it from its parameter files on the graph path.
     defaults = {k: v for k, v in policy_defaults().items() if k in TESTED_SETTINGS}
     return PolicyConfig.from_mapping({**defaults, **stored, "device": "cpu"})
 

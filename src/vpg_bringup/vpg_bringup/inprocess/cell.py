@@ -25,9 +25,9 @@ LOG = logging.getLogger(__name__)
 
 
 def executor_config():
-    """ExecutorConfig from config/sim_cell.yaml (shared + ``executor_node`` sections), as the node."""
-    from vpg_executor.config import ExecutorConfig
-    return ExecutorConfig.from_parameters(read_node_parameters(find_config_dir() / "sim_cell.yaml", "executor_node"))
+    """ExecutorConfig from config/sim_cell.yaml (shared + ``executor_node`` sections), as the node sees it."""
+    from vpg_executor.config import ExecutorConfig, executor_parameters
+    return ExecutorConfig.from_parameters(executor_parameters(find_config_dir()))
 
 
 def request_of(decision: Decision):

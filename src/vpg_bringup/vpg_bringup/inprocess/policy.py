@@ -55,9 +55,10 @@ class InProcessPolicy:
 
     def __init__(self, config, weights: Optional[pathlib.Path] = None, checkpoint_dir: Optional[pathlib.Path] = None,
                  resume: bool = False, reuse_forward: bool = True, learn_from_failures: bool = True):
-        from vpg_perception.cell_config import load_cell_config
+        from vpg_perception.cell_config import find_config_dir
+        from vpg_policy.config import heightmap_size_px, policy_parameters
         from vpg_policy.policy_core import PolicyCore
-        size = load_cell_config().grid_shape[0]
+        size = heightmap_size_px(policy_parameters(find_config_dir()))
         self.core = PolicyCore(config, size, 16, str(weights) if weights else "",
                                str(checkpoint_dir) if checkpoint_dir else "", resume)
         self.reuse_forward = reuse_forward
