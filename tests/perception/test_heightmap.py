@@ -1,4 +1,4 @@
-"""compute_heightmap: the grid conventions of DESIGN.md and equality with the reference port."""
+"""compute_heightmap: the grid conventions of docs/design.md and equality with the reference port."""
 import numpy as np
 import pytest
 

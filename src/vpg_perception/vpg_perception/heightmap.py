@@ -3,7 +3,7 @@
 Same result as the original VPG ``utils.get_heightmap`` (see ``heightmap_reference``): each valid
 depth pixel is back-projected with the pinhole intrinsics, moved into ``base_link`` with the
 camera pose, and the highest point that falls in a heightmap cell sets that cell's height and
-colour. Grid (DESIGN.md "Heightmap grid"): row ``i`` covers y in ``[y_min + i*res, y_min +
+colour. Grid (docs/design.md "Heightmap grid"): row ``i`` covers y in ``[y_min + i*res, y_min +
 (i+1)*res)``, column ``j`` covers x in ``[x_min + j*res, x_min + (j+1)*res)``; heights are metres
 above ``z_min`` (points below ``z_min`` count as seen at height 0); points at or above ``z_max`` are
 dropped; cells no point reached are 0 (colour and height).

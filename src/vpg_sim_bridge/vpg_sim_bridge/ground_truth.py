@@ -1,6 +1,6 @@
 """Ground-truth heightmaps: posed block meshes rasterised onto the heightmap grid (pure NumPy).
 
-Grid as in DESIGN.md: row i covers y in [y_min + i res, y_min + (i+1) res), column j covers x likewise;
+Grid as in docs/design.md: row i covers y in [y_min + i res, y_min + (i+1) res), column j covers x likewise;
 a cell holds the highest mesh surface above its centre, metres above ``z_min`` (0 where empty).
 """
 from __future__ import annotations
