@@ -21,11 +21,12 @@ __all__ = ["JawGeometry", "jaw_patch", "count_regions", "count_colours", "grasp_
 @dataclasses.dataclass(frozen=True)
 class JawGeometry:
     """What a top-down parallel-jaw grasp sweeps: opening, pad width across it, and how far below
-    the local top the fingertips go (the executor's gripper_open_width_m and grasp_depth_m)."""
+    the local top the fingertips go: the cell's gripper_open_width_m, finger_pad_width_m and
+    grasp_depth_m (PolicyConfig's jaw_* fields carry them; no defaults here, so no second copy)."""
 
-    opening_m: float = 0.08
-    pad_width_m: float = 0.03
-    depth_m: float = 0.03
+    opening_m: float
+    pad_width_m: float
+    depth_m: float
     # Parts more than this above the fingertips are within the pads' reach: pressed between a pad
     # and the grasped block, even a few millimetres come along (random-30 seed 4 lifted a 2.5 cm
     # slab beside a 5 cm block, fingertips at 2 cm).
