@@ -13,6 +13,7 @@ import pathlib
 from typing import Any, Mapping
 
 from vpg_perception.cell_config import BUILTIN_SIM_CELL, Workspace, read_node_parameters
+from vpg_perception.task import Primitive
 
 NETWORKS = ("fast", "densenet")
 METHODS = ("vpg", "reactive", "grasping_only")
@@ -109,7 +110,7 @@ class PolicyConfig:
     @property
     def primitives(self) -> tuple[int, ...]:
         """Primitives this method has networks for (PUSH=0, GRASP=1)."""
-        return (1,) if self.method == "grasping_only" else (0, 1)
+        return (Primitive.GRASP,) if self.method == "grasping_only" else tuple(Primitive)
 
     def explore_probability(self, iteration: int) -> float:
         return max(self.explore_start * self.explore_decay ** max(iteration, 0), self.explore_end)
