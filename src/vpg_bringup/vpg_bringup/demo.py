@@ -13,13 +13,14 @@ import pathlib
 import sys
 
 from vpg_bringup import evaluation
+from vpg_bringup.cli_args import non_negative_int
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="vpg demo", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--cases", type=int, default=2, help="how many upstream test cases to clear")
-    parser.add_argument("--random", type=int, default=10, help="objects in the random scene (0: none)")
+    parser.add_argument("--cases", type=non_negative_int, default=2, help="how many upstream test cases to clear")
+    parser.add_argument("--random", type=non_negative_int, default=10, help="objects in the random scene (0: none)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--record", default=None, help="bag name (default: demo-<time>)")
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/demo"))
@@ -53,6 +54,9 @@ def main(argv: list[str] | None = None) -> int:
         except (GraphUnavailable, RuntimeError) as error:
             print(f"vpg demo: {error} (node output in {args.graph_log})", file=sys.stderr)
             return 1
+        except KeyboardInterrupt as interrupt:
+            print(f"vpg demo: interrupted ({interrupt or 'Ctrl-C'}); the graph is stopped", file=sys.stderr)
+            return 130
     summary = evaluation.write_reports(args.out, "vpg", records, {
         "weights": "shipped default", "seed": args.seed, "runs_per_scenario": 1, "bag": f"bags/{record}.mcap"})
     print(evaluation.markdown_table(("vpg", evaluation.scenario_metrics(n, r)) for n, r in records.items()))

@@ -16,6 +16,7 @@ import pathlib
 import sys
 
 from vpg_bringup import evaluation
+from vpg_bringup.cli_args import non_negative_int, positive_int
 from vpg_bringup.policy_settings import METHODS
 
 
@@ -25,18 +26,19 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--weights", type=pathlib.Path,
                         help="checkpoint to test (default: the method's shipped weights under weights/)")
     parser.add_argument("--method", choices=METHODS, default="vpg")
-    parser.add_argument("--random", type=int, metavar="N", help="random scenes of N objects (default 30 when "
+    parser.add_argument("--random", type=positive_int, metavar="N", help="random scenes of N objects (default 30 when "
                         "neither --random nor --test-cases is given)")
     parser.add_argument("--test-cases", type=pathlib.Path, metavar="DIR",
                         help="directory of upstream-format test-case files (default with no scenario "
                              "options: the 11 upstream test cases shipped in vpg_sim_bridge)")
-    parser.add_argument("--max-cases", type=int, help="use only the first K test-case files")
-    parser.add_argument("--runs", type=int, default=30, help="runs per scenario (paper: 30)")
+    parser.add_argument("--max-cases", type=positive_int, help="use only the first K test-case files")
+    parser.add_argument("--runs", type=positive_int, default=30, help="runs per scenario (paper: 30)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the first run; run i uses seed + i")
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/evaluate"))
     parser.add_argument("--record", metavar="NAME", help="graph: record the whole evaluation to bags/NAME.mcap")
     parser.add_argument("--attach", action="store_true", help="use an already running graph instead of starting one")
-    parser.add_argument("--max-no-change", type=int, default=10)
+    parser.add_argument("--max-no-change", type=non_negative_int, default=10,
+                        help="a run fails after more than this many consecutive actions that change nothing")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.add_argument("--graph-log", type=pathlib.Path, help="write the nodes' output to this file")
     parser.add_argument("--inprocess", action="store_true",
@@ -98,6 +100,10 @@ def main(argv: list[str] | None = None) -> int:
     except (GraphUnavailable, RuntimeError) as error:
         print(f"vpg evaluate: {error}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt as interrupt:
+        print(f"vpg evaluate: interrupted ({interrupt or 'Ctrl-C'}); the graph is stopped, no report written",
+              file=sys.stderr)
+        return 130
     finally:
         if log_stream:
             log_stream.close()

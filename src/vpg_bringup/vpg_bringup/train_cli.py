@@ -17,6 +17,7 @@ import pathlib
 import sys
 
 from vpg_bringup import training
+from vpg_bringup.cli_args import bag_files, fraction, positive_float, positive_int
 from vpg_bringup.policy_settings import METHODS
 
 
@@ -24,29 +25,29 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="vpg train", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--method", choices=METHODS, default="vpg")
-    parser.add_argument("--iterations", type=int, default=2500, help="actions to train for (paper: 2500)")
-    parser.add_argument("--objects", type=int, default=10, help="random objects per training scene")
+    parser.add_argument("--iterations", type=positive_int, default=2500, help="actions to train for (paper: 2500)")
+    parser.add_argument("--objects", type=positive_int, default=10, help="random objects per training scene")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/train"))
     parser.add_argument("--record", metavar="NAME", help="also record the training run to bags/NAME.mcap")
     parser.add_argument("--graph-log", type=pathlib.Path, help="write the nodes' output to this file")
     parser.add_argument("--inprocess", action="store_true",
                         help="run the same libraries in this process instead of through the node graph (faster)")
-    parser.add_argument("--minutes", type=float, help="stop (and save) after this wall-clock time")
-    parser.add_argument("--checkpoint-every", type=int, default=100,
+    parser.add_argument("--minutes", type=positive_float, help="stop (and save) after this wall-clock time")
+    parser.add_argument("--checkpoint-every", type=positive_int, default=100,
                         help="--inprocess: save <out>/checkpoints/latest.pt every this many iterations "
                              "(through the graph policy_node saves every save_interval)")
-    parser.add_argument("--threads", type=int, default=2, help="--inprocess/--bags: torch CPU threads")
-    parser.add_argument("--learning-rate", type=float, help="--inprocess/--bags: override config/policy.yaml")
+    parser.add_argument("--threads", type=positive_int, default=2, help="--inprocess/--bags: torch CPU threads")
+    parser.add_argument("--learning-rate", type=positive_float, help="--inprocess/--bags: override config/policy.yaml")
     parser.add_argument("--object-mask", action=argparse.BooleanOptionalAction, default=None,
                         help="--inprocess/--bags: act only at or near objects (default: config/policy.yaml)")
     parser.add_argument("--bags", type=pathlib.Path, nargs="+", metavar="BAG",
                         help="train offline on the transitions recorded in these MCAP bags")
     parser.add_argument("--weights", type=pathlib.Path, help="--bags: start from this checkpoint")
-    parser.add_argument("--epochs", type=int, default=3, help="--bags: passes over the training part")
-    parser.add_argument("--max-transitions", type=int, metavar="N",
+    parser.add_argument("--epochs", type=positive_int, default=3, help="--bags: passes over the training part")
+    parser.add_argument("--max-transitions", type=positive_int, metavar="N",
                         help="--bags: use only the first N transitions of each bag")
-    parser.add_argument("--holdout", type=float, default=0.25,
+    parser.add_argument("--holdout", type=fraction, default=0.25,
                         help="--bags: fraction of each bag's transitions (its last ones) held back for testing")
     return parser
 
@@ -134,6 +135,11 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.bags:
         from vpg_bringup.offline.train import train_offline
+        try:
+            args.bags = bag_files(args.bags)
+        except FileNotFoundError as error:
+            print(f"vpg train: {error}", file=sys.stderr)
+            return 2
         return train_offline(args)
     from vpg_bringup.graph.client import GraphUnavailable
     args.out.mkdir(parents=True, exist_ok=True)
@@ -152,6 +158,10 @@ def main(argv: list[str] | None = None) -> int:
     except (GraphUnavailable, RuntimeError) as error:
         print(f"\nvpg train: {error}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt as interrupt:
+        print(f"\nvpg train: interrupted ({interrupt or 'Ctrl-C'}) before training started; the graph is stopped",
+              file=sys.stderr)
+        return 130
     rows = training.read_log(log_path)
     training.plot_training(rows, args.out / "train_curve.png")
     last = rows[-1]["iteration"] if rows else 0

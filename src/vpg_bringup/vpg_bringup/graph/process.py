@@ -1,4 +1,9 @@
-"""Start the node graph as a child ``vpg launch`` for the duration of a job (evaluate, train, demo)."""
+"""Start the node graph as a child ``vpg launch`` for the duration of a job (evaluate, train, demo).
+
+The graph never outlives the job: it is stopped when the block ends, on Ctrl-C, on SIGTERM (turned
+into KeyboardInterrupt while the graph runs, so every ``finally`` runs), and when the job dies
+without a word (kill -9: the launcher has the job as its death signal's parent and stops its nodes).
+"""
 from __future__ import annotations
 
 import contextlib
@@ -9,6 +14,12 @@ import subprocess
 import sys
 import threading
 from typing import Iterator, TextIO
+
+from vpg_bringup.graph.process_supervisor import die_with_parent
+
+
+def _interrupt(signum, _frame) -> None:
+    raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
 @contextlib.contextmanager
@@ -27,7 +38,10 @@ def launched_graph(graph: str = "sim", params: list[str] | None = None, record: 
     if record:
         argv += ["--record", record]
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            stdin=subprocess.DEVNULL, start_new_session=True, errors="replace")
+                            stdin=subprocess.DEVNULL, start_new_session=True, errors="replace",
+                            preexec_fn=die_with_parent)
+    on_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _interrupt) if on_main_thread else None
     tail: list[str] = []
 
     def relay():
@@ -46,6 +60,8 @@ def launched_graph(graph: str = "sim", params: list[str] | None = None, record: 
             sys.stderr.write("".join(tail[-40:]))
         raise
     finally:
+        if on_main_thread:
+            signal.signal(signal.SIGTERM, previous)
         if proc.poll() is None:
             os.kill(proc.pid, signal.SIGINT)
             try:

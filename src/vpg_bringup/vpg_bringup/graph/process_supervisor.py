@@ -22,7 +22,8 @@ log = logging.getLogger(__name__)
 PR_SET_PDEATHSIG = 1
 
 
-def _die_with_parent() -> None:
+def die_with_parent() -> None:
+    """preexec_fn: the child gets SIGTERM when its parent dies, however it dies (Linux)."""
     try:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
     except OSError:
@@ -75,7 +76,7 @@ class ProcessSupervisor:
         spec = self.specs[name]
         try:
             proc = subprocess.Popen(spec.argv, env=spec.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                    stdin=subprocess.DEVNULL, start_new_session=True, preexec_fn=_die_with_parent,
+                                    stdin=subprocess.DEVNULL, start_new_session=True, preexec_fn=die_with_parent,
                                     text=True, bufsize=1, errors="replace")
         except OSError as error:
             raise RuntimeError(f"cannot start {name} ({' '.join(spec.argv[:1])}): {error}") from error

@@ -96,7 +96,6 @@ def train_offline(args) -> int:
     from vpg_bringup.offline.bags import load_bags
     from vpg_policy.checkpoint import save_checkpoint
 
-    args.out.mkdir(parents=True, exist_ok=True)
     try:
         train, held, counts = load_bags(args.bags, args.holdout, args.max_transitions)
     except (FileNotFoundError, ValueError) as error:
@@ -106,6 +105,7 @@ def train_offline(args) -> int:
         print(f"vpg train: the bags hold {len(train)} training and {len(held)} held-out transitions; "
               "record longer runs (vpg train --record NAME)", file=sys.stderr)
         return 2
+    args.out.mkdir(parents=True, exist_ok=True)  # only now: a refused run leaves nothing behind
     trainer = make_trainer(args)
     print(f"vpg train --bags: {len(train)} training, {len(held)} held-out transitions; scoring the start model",
           file=sys.stderr)
