@@ -1,5 +1,5 @@
 """MCAP recorder: rosbag2 layout read back by rosbags and mcap_ros2, bounded queue, SIGKILL
-survival, and `vpg bag info`."""
+survival, `vpg bag info` and `vpg bag repair`."""
 import json
 import pathlib
 import signal
@@ -109,14 +109,7 @@ while True:
 
 
 def test_bag_survives_sigkill_up_to_its_last_chunk(tmp_path):
-    path = tmp_path / "killed.mcap"
-    proc = subprocess.Popen([sys.executable, "-c", KILLED_WRITER, str(path)], stdout=subprocess.PIPE, text=True)
-    try:
-        assert proc.stdout.readline().strip() == "flushed"
-    finally:
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
-    assert not is_complete(path)
+    path = killed_bag(tmp_path / "killed.mcap")
     positions = [m for m in read_messages(path)]
     assert len(positions) >= 200
     info = bag_cli.bag_info(path)
@@ -136,10 +129,73 @@ def test_bag_survives_sigkill_up_to_its_last_chunk(tmp_path):
     assert decoded[:200] == [float(i) for i in range(200)]
 
     repaired = tmp_path / "repaired.mcap"
-    assert repair(path, repaired) == len(positions)
+    assert repair(path, repaired).messages == len(positions)
     from rosbags.rosbag2 import Reader
     with Reader(repaired) as reader:
         assert reader.message_count == len(positions)
+    check_readable(repaired, len(positions))
+
+
+def check_readable(path, count):
+    """mcap's indexed reader (summary and messages) and rosbags read ``path`` whole."""
+    from mcap.reader import make_reader
+    from rosbags.highlevel import AnyReader
+    with open(path, "rb") as stream:
+        assert make_reader(stream).get_summary().statistics.message_count == count
+    with open(path, "rb") as stream:
+        assert sum(1 for _ in make_reader(stream).iter_messages()) == count
+    with AnyReader([pathlib.Path(path)]) as reader:
+        positions = [reader.deserialize(raw, c.msgtype).position[0] for c, _, raw in reader.messages()]
+    assert positions == [float(i) for i in range(count)]
+
+
+def killed_bag(path):
+    proc = subprocess.Popen([sys.executable, "-c", KILLED_WRITER, str(path)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "flushed"
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    assert not is_complete(path)
+    return path
+
+
+VPG = pathlib.Path(sys.executable).parent / "vpg"
+
+
+def vpg(*args):
+    return subprocess.run([str(VPG), *map(str, args)], capture_output=True, text=True, timeout=120)
+
+
+def test_vpg_bag_repair_of_a_killed_writer_never_overwrites_unless_asked(tmp_path):
+    path = killed_bag(tmp_path / "killed.mcap")
+    original = path.read_bytes()
+    count = sum(1 for _ in read_messages(path))
+
+    result = vpg("bag", "repair", path)
+    assert result.returncode == 0, result.stderr
+    default = tmp_path / "killed.repaired.mcap"
+    assert f"-> {default}: {count} messages" in result.stdout and "cut" in result.stdout
+    check_readable(default, count)
+    assert path.read_bytes() == original
+
+    # An existing output is kept, and so is the input named as output, unless asked.
+    default.write_bytes(b"keep me")
+    result = vpg("bag", "repair", path)
+    assert result.returncode == 2 and "exists" in result.stderr and "--force" in result.stderr
+    assert default.read_bytes() == b"keep me"
+    for extra in ([], ["--force"]):
+        result = vpg("bag", "repair", path, "-o", path, *extra)
+        assert result.returncode == 2 and "is the input bag" in result.stderr and "--in-place" in result.stderr
+        assert path.read_bytes() == original
+    assert vpg("bag", "repair", path, "--force").returncode == 0
+    check_readable(default, count)
+
+    result = vpg("bag", "repair", path, "--in-place")
+    assert result.returncode == 0, result.stderr
+    assert is_complete(path)
+    check_readable(path, count)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["killed.mcap", "killed.repaired.mcap"]
 
 
 def test_bag_info_cli(tmp_path, capsys):
@@ -153,3 +209,67 @@ def test_bag_info_cli(tmp_path, capsys):
     assert bag_cli.main([str(path)]) == 0
     assert "/vpg/transitions" in capsys.readouterr().out
     assert bag_cli.main([str(tmp_path / "missing.mcap")]) == 2
+    noise = tmp_path / "noise.mcap"
+    noise.write_bytes(bytes(range(256)) * 100)
+    capsys.readouterr()
+    assert bag_cli.main([str(noise)]) == 1
+    assert "not an MCAP file" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="not an MCAP file"):
+        list(read_messages(noise))
+
+
+def test_repair_keeps_every_whole_chunk_of_a_bag_cut_anywhere(tmp_path):
+    # Every cut point a kill can leave (inside the header, a chunk, a message index or the
+    # summary): the copy is complete and holds exactly the messages of the whole chunks before it.
+    path = tmp_path / "whole.mcap"
+    recorder = McapRecorder(path, chunk_size_bytes=600)
+    recorder.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+    for i in range(40):
+        recorder.write("/joint_states", serialize_message(JointState(name=["a"], position=[float(i)])),
+                       log_time_ns=1_000 + i)
+    recorder.close()
+    data = path.read_bytes()
+    cut, out = tmp_path / "cut.mcap", tmp_path / "out.mcap"
+    previous = 0
+    from mcap.reader import make_reader
+    for n, length in enumerate(range(8, len(data) + 1, max(1, len(data) // 80))):
+        cut.write_bytes(data[:length])
+        report = repair(cut, out, overwrite=True)
+        assert report.messages >= previous  # a longer prefix never holds fewer messages
+        previous = report.messages
+        assert is_complete(out)
+        if n % 8 == 0:  # rosbags too, on a sample (it is the slow reader)
+            check_readable(out, report.messages)
+        else:
+            with open(out, "rb") as stream:
+                reader = make_reader(stream)
+                assert reader.get_summary().statistics.message_count == report.messages
+                assert [m.log_time for _, _, m in reader.iter_messages()] == list(range(1_000, 1_000 + report.messages))
+    assert previous == 40
+
+
+@pytest.mark.skipif(not pathlib.Path("/dev/full").exists(), reason="needs /dev/full (a disk that is always full)")
+def test_a_full_disk_stops_the_recording_with_a_reason_and_keeps_what_was_written(tmp_path):
+    import os
+    import time
+
+    path = tmp_path / "full.mcap"
+    recorder = McapRecorder(path, flush_interval_s=0.01)
+    recorder.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+    for i in range(20):
+        assert recorder.write("/joint_states", serialize_message(JointState(name=["a"], position=[float(i)])))
+    deadline = time.monotonic() + 30.0
+    while sum(1 for _ in read_messages(path)) < 20 and time.monotonic() < deadline:  # on disk
+        time.sleep(0.01)
+    full = os.open("/dev/full", os.O_WRONLY)
+    os.dup2(full, recorder._file.fileno())  # from here every write of the bag fails with ENOSPC
+    os.close(full)
+    data = serialize_message(JointState(name=["b"] * 50))
+    while recorder.error is None and time.monotonic() < deadline:
+        recorder.write("/joint_states", data)
+        time.sleep(0.01)
+    assert recorder.error is not None and "No space left" in str(recorder.error)
+    assert recorder.write("/joint_states", data) is False
+    stats = recorder.close()
+    assert stats.dropped["/joint_states"] >= 1
+    assert sum(1 for _ in read_messages(path)) >= 20  # what reached the disk before stays readable

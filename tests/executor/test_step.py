@@ -80,9 +80,45 @@ def test_a_grasp_on_a_lone_cube_scores_the_papers_reward(sim, tmp_path):
     height[row - 12:row + 13, col - 12:col + 13] = 0.05
     empty = heightmap(np.zeros((ROWS, COLS)), stamp_ns=2_000_000_000)
     result = execute_step(Arm(SimCellBackend(sim, EXECUTOR), CELL, EXECUTOR), CELL, EXECUTOR,
-                          PrimitiveRequest(Primitive.GRASP, row, col, 0, math.pi / 2), heightmap(height),
+                          PrimitiveRequest(Primitive.GRASP, row, col, 4, math.pi / 2), heightmap(height),
                           lambda: empty)
     assert result.ok, result.message
     assert result.grasp_success and result.reward == 1.0 and result.change_detected
     assert result.score.heightmap_after_stamp_s == pytest.approx(2.0)
     assert result.gripper_width_m > EXECUTOR.grasp_success_min_width_m
+
+
+@pytest.mark.slow
+def test_a_refused_request_moves_nothing(sim):
+    # The shared step checks first, so the in-process path refuses what the graph refuses.
+    sim.reset_scene(0, None, 0)
+    backend = SimCellBackend(sim, EXECUTOR)
+    joints = backend.joint_positions()
+    observed = []
+    result = execute_step(Arm(backend, CELL, EXECUTOR), CELL, EXECUTOR,
+                          PrimitiveRequest(Primitive.GRASP, 112, 112, 99, 0.0), heightmap(np.zeros((ROWS, COLS))),
+                          lambda: observed.append(1))
+    assert not result.ok and not result.cancelled and result.score is None and observed == []
+    assert result.message.startswith("refused: rotation_index 99 is outside 0..15")
+    assert backend.executed == [] and np.array_equal(backend.joint_positions(), joints)
+
+
+@pytest.mark.slow
+def test_a_cancelled_primitive_goes_home_out_of_the_camera_view(sim):
+    sim.reset_scene(0, None, 0)
+    phases, polls = [], []
+
+    def cancel_in_the_descent():
+        # Polled every 20 ms of simulated time while a motion runs: stop 0.2 s into the descent.
+        if phases[-1:] == ["descend"]:
+            polls.append(1)
+        return len(polls) > 10
+
+    arm = Arm(SimCellBackend(sim, EXECUTOR), CELL, EXECUTOR, on_phase=phases.append,
+              should_stop=cancel_in_the_descent)
+    result = execute_step(arm, CELL, EXECUTOR, PrimitiveRequest(Primitive.GRASP, 112, 112, 0, 0.0),
+                          heightmap(np.zeros((ROWS, COLS))), lambda: None)
+    assert result.cancelled and result.recovered and not result.ok, result.message
+    assert result.message == "grasp cancelled during descend; arm stopped, then sent home"
+    assert [m.label for m in arm.history] == ["approach", "recover_lift", "home"]
+    assert np.abs(np.asarray(sim.joint_positions()) - EXECUTOR.home).max() < EXECUTOR.goal_tolerance_rad

@@ -69,7 +69,7 @@ def test_tampered_damaged_and_foreign_files_are_refused(saved, tmp_path):
         load_checkpoint(Trainer(PolicyConfig()), tmp_path / "edited.pt")
     data = path.read_bytes()
     (tmp_path / "truncated.pt").write_bytes(data[: len(data) // 2])
-    with pytest.raises(CheckpointError, match="damaged"):
+    with pytest.raises(CheckpointError, match="not a safe checkpoint: it is truncated or damaged"):
         load_checkpoint(Trainer(PolicyConfig()), tmp_path / "truncated.pt")
     flipped = bytearray(data)
     for k in range(1000, len(flipped), 997):
@@ -78,7 +78,7 @@ def test_tampered_damaged_and_foreign_files_are_refused(saved, tmp_path):
     with pytest.raises(CheckpointError):
         load_checkpoint(Trainer(PolicyConfig()), tmp_path / "flipped.pt")
     torch.save({"format": "x", "code": pathlib.Path("/")}, tmp_path / "pickled.pt")   # not plain tensors
-    with pytest.raises(CheckpointError, match="damaged or not a plain-tensor"):
+    with pytest.raises(CheckpointError, match="not a safe checkpoint: it is not made of plain tensors"):
         load_checkpoint(Trainer(PolicyConfig()), tmp_path / "pickled.pt")
     with pytest.raises(CheckpointError, match="does not exist"):
         load_checkpoint(Trainer(PolicyConfig()), tmp_path / "missing.pt")
@@ -88,3 +88,28 @@ def test_wrong_architecture_is_refused(saved):
     _, path = saved
     with pytest.raises(CheckpointError, match="grasping_only.*set network/method"):
         load_checkpoint(Trainer(PolicyConfig(method="grasping_only")), path)
+
+
+def test_refusals_are_one_line_and_never_advise_loading_unsafely(saved, tmp_path):
+    import os
+
+    marker = tmp_path / "code-ran"
+
+    class Exploit:
+        def __reduce__(self):
+            return os.system, (f"touch {marker}",)
+
+    torch.save({"format": "vpg_policy.checkpoint/1", "model": Exploit()}, tmp_path / "poisoned.pt")
+    data = saved[1].read_bytes()
+    (tmp_path / "truncated.pt").write_bytes(data[: len(data) // 3])
+    (tmp_path / "empty.pt").write_bytes(b"")
+    (tmp_path / "folder.pt").mkdir()
+    expected = {"poisoned.pt": "not a safe checkpoint", "truncated.pt": "not a safe checkpoint",
+                "empty.pt": "not a safe checkpoint", "folder.pt": "is a directory"}
+    for name, text in expected.items():
+        with pytest.raises(CheckpointError) as refused:
+            load_checkpoint(Trainer(PolicyConfig()), tmp_path / name)
+        message = str(refused.value)
+        assert text in message and str(tmp_path / name) in message, message
+        assert "\n" not in message and "weights_only" not in message, message
+    assert not marker.exists(), "the poisoned file's code ran"

@@ -99,8 +99,8 @@ def test_sim_node_graph(sim_node, rclpy_node):
 
     response = wait_for_future(node, reset.call_async(ResetScene.Request(num_objects=5, seed=3)), timeout_s=60.0)
     assert response.success and response.objects_in_workspace == 5, response.message
-    bad = wait_for_future(node, reset.call_async(ResetScene.Request(test_case="/nonexistent.txt")), timeout_s=60.0)
-    assert not bad.success and "not found" in bad.message
+    bad = wait_for_future(node, reset.call_async(ResetScene.Request(test_case="test-10-obj-99.txt")), timeout_s=60.0)
+    assert not bad.success and "not found" in bad.message and bad.objects_in_workspace == 5, bad.message
 
     # /clock and stamps are simulated time; joint states carry the UR names at home.
     assert spin_until(node, lambda: clocks.msgs and joints.msgs and fingers.msgs, 30.0), \

@@ -21,6 +21,7 @@ COMMANDS: dict[tuple[str, ...], tuple[str, str]] = {
     ("bench", "camera"): ("vpg_sim_bridge.bench", "simulated camera frame rate, at rest and with the arm moving"),
     ("calibrate",): ("vpg_bringup.calibration.cli", "camera pose in the robot frame from a checkerboard on the tool"),
     ("bag", "info"): ("vpg_executor.bag_cli", "topics, message counts and duration of a recorded bag"),
+    ("bag", "repair"): ("vpg_executor.bag_repair_cli", "a complete, readable copy of a bag whose recorder was killed"),
 }
 
 

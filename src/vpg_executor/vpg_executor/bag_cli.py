@@ -1,35 +1,41 @@
 """``vpg bag info FILE [--json]``: topics, types, message counts and duration of a recorded bag.
 
 A cleanly closed bag is summarised from its Statistics record; a bag without footer (recorder
-killed) is scanned up to its last complete chunk and reported as truncated.
+killed) is scanned up to its last complete chunk and reported as truncated (``vpg bag repair``
+makes a complete copy). Exit codes: 0 summarised, 1 not an MCAP file, 2 no such file.
 """
 from __future__ import annotations
 
 import argparse
 import collections
 import json
+import logging
 import pathlib
 import sys
 
 from mcap.reader import make_reader
 
-from .recorder import is_complete, read_messages
+from .recorder import NotMcapError, check_mcap, is_complete, read_messages
+
+LOG = logging.getLogger(__name__)
 
 
 def bag_info(path: str | pathlib.Path) -> dict:
     """Summary dict: path, complete, message_count, duration_s, start_ns, end_ns, topics (list of
-    {topic, type, count})."""
-    path = pathlib.Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path} does not exist; give the .mcap file of a recorded run (bags/<run>.mcap)")
+    {topic, type, count}). FileNotFoundError for no file, NotMcapError for a file that is no bag."""
+    path = check_mcap(path)
     complete = is_complete(path)
     counts: dict[str, int] = collections.Counter()
     types: dict[str, str] = {}
     start = end = None
     summary = None
     if complete:
-        with open(path, "rb") as stream:
-            summary = make_reader(stream).get_summary()
+        try:
+            with open(path, "rb") as stream:
+                summary = make_reader(stream).get_summary()
+        except Exception as error:  # a damaged summary: count by scanning, as for a cut bag
+            LOG.info("%s: summary unreadable (%s), scanning the records instead", path, error)
+            summary = None
     if summary is not None and summary.statistics is not None:
         stats = summary.statistics
         for channel_id, channel in summary.channels.items():
@@ -56,7 +62,9 @@ def bag_info(path: str | pathlib.Path) -> dict:
 
 
 def format_info(info: dict) -> str:
-    lines = [f"bag:       {info['path']}" + ("" if info["complete"] else "   (truncated: no footer, read up to the last chunk)"),
+    lines = [f"bag:       {info['path']}" + ("" if info["complete"] else
+                                                "   (truncated: no footer, read up to the last chunk; "
+                                                "`vpg bag repair` writes a complete copy)"),
              f"messages:  {info['message_count']}", f"duration:  {info['duration_s']:.3f} s", "topics:"]
     width = max([len(t["topic"]) for t in info["topics"]] + [5])
     for topic in info["topics"]:
@@ -71,9 +79,15 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         info = bag_info(args.file)
-    except (FileNotFoundError, ValueError) as error:
+    except NotMcapError as error:
+        print(f"vpg bag info: {error}", file=sys.stderr)
+        return 1
+    except FileNotFoundError as error:
         print(f"vpg bag info: {error}", file=sys.stderr)
         return 2
+    except OSError as error:
+        print(f"vpg bag info: cannot read {args.file}: {error}", file=sys.stderr)
+        return 1
     print(json.dumps(info, indent=2) if args.json else format_info(info))
     return 0
 

@@ -90,6 +90,9 @@ class ExecutorConfig:
     gripper_timeout_s: float = 2.0
     # Half size of the heightmap window (metres) whose maximum is the "local top" under the tool.
     local_top_radius_m: float = 0.01
+    # The policy's rotations (policy_node's num_rotations, the same on every cell): a goal's
+    # rotation_index must lie in 0..num_rotations-1 and its angle be rotation_index x 2 pi / this.
+    num_rotations: int = 16
 
     @property
     def limits(self) -> MotionLimits:
@@ -116,6 +119,8 @@ class ExecutorConfig:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if not 0.0 < self.speed_scaling <= 1.0:
             raise ValueError(f"speed_scaling must be in (0, 1], got {self.speed_scaling}")
+        if self.num_rotations < 2 or self.num_rotations % 2:
+            raise ValueError(f"num_rotations must be even and >= 2 (policy_node's), got {self.num_rotations}")
         outside = [i for i in range(6) if abs(self.home_joint_positions[i]) > self.joint_position_limits[i]]
         if outside:
             raise ValueError(f"home_joint_positions joints {outside} lie outside joint_position_limits")

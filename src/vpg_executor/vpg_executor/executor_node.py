@@ -1,10 +1,15 @@
 """executor_node: the /vpg/execute action server (push / grasp primitives on the arm), rewards and
 Transitions, an optional autonomous loop (heightmap -> /vpg/select_action -> execute ->
-Transition) and the MCAP recorder. Thin: the work is in vpg_executor.step_runner and the libraries."""
+Transition) and the MCAP recorder. Thin: the work is in vpg_executor.step_runner and the libraries.
+
+SIGINT and SIGTERM are handled here, not by rclpy: a goal in progress must stop the arm (a braking
+trajectory, published while the context still works) and end before the node goes, within the
+launcher's grace period (vpg_bringup's ProcessSupervisor, 5 s)."""
 from __future__ import annotations
 
 import datetime
 import pathlib
+import signal
 import threading
 
 import rclpy
@@ -13,6 +18,7 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rcl_interfaces.msg import SetParametersResult
 from vpg_interfaces.action import ExecutePrimitive
 from vpg_interfaces.msg import Heightmap, Transition
@@ -25,6 +31,10 @@ from .recorder import McapRecorder
 from .ros_motion import ControlMsgsBackend, RosTopicBackend
 from .ros_recording import DEFAULT_RECORD_TOPICS, TopicRecorder
 from .step_runner import StepRunner
+
+# At shutdown: how long a running goal gets to stop the arm and end (it polls every few ms; the
+# rest of the launcher's 5 s grace is for closing the bag).
+GOAL_STOP_WAIT_S = 2.0
 
 NODE_PARAMETERS = {"autonomous": False, "explore": True, "max_actions": 0, "heightmap_timeout_s": 10.0,
                    "policy_timeout_s": 60.0, "trajectory_interface": "topic", "record": False, "record_name": "",
@@ -122,8 +132,9 @@ class ExecutorNode(Node):
 
     def shutdown(self) -> None:
         self.stop_event.set()
+        self.runner.stopping.set()
         if self.loop_thread is not None:
-            self.loop_thread.join(timeout=5.0)
+            self.loop_thread.join(timeout=GOAL_STOP_WAIT_S)
         if self.recording is not None:
             stats = self.recording.recorder.close()
             # Not the node's logger: after Ctrl-C the context (and its /rosout publisher) is gone.
@@ -131,17 +142,30 @@ class ExecutorNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
+    # rclpy's own handlers would shut the context down at once, so that a running goal could no
+    # longer command the arm to stop; here a signal only asks the spin loop below to end.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
+    node = executor = None
     try:
         node = ExecutorNode()
         executor = MultiThreadedExecutor(num_threads=4)
         executor.add_node(node)
-        executor.spin()
+        # A short timeout returns to Python often, where the signal handler runs.
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+        if rclpy.ok():
+            node.stop_event.set()
+            node.runner.stop(lambda: executor.spin_once(timeout_sec=0.02), GOAL_STOP_WAIT_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if node is not None:
+            node.runner.stopping.set()
+            if executor is not None:
+                executor.shutdown(timeout_sec=1.0)
             node.shutdown()
             node.destroy_node()
         rclpy.try_shutdown()

@@ -10,8 +10,10 @@ before it is sent.
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import logging
+import time
 from typing import Callable, Protocol, Sequence
 
 import numpy as np
@@ -84,6 +86,13 @@ class Arm:
         self.on_trajectory = on_trajectory or (lambda trajectory: None)
         self.history: list[MotionRecord] = []
 
+    def with_stop(self, should_stop: Callable[[], bool] | None) -> "Arm":
+        """This arm (same backend, history and feedback) polling ``should_stop`` instead (None:
+        never stop): the recovery after a cancel must not see the cancel that stays set."""
+        other = copy.copy(self)
+        other.should_stop = should_stop or (lambda: False)
+        return other
+
     # -- checks ------------------------------------------------------------------------------
     def check_tcp_target(self, position: Sequence[float], allow_outside_workspace: bool = False) -> np.ndarray:
         """The target as an array, or SafetyError when it leaves the workspace (+ margin) or
@@ -127,6 +136,10 @@ class Arm:
         self.on_phase(name)
 
     def _run(self, trajectory: PlannedTrajectory, tcp_target: np.ndarray | None) -> None:
+        # Before sending: a backend polls only once the motion runs, and a stop requested already
+        # must not start one.
+        if self.should_stop():
+            raise Cancelled(f"cancelled before {trajectory.label}")
         self.check_trajectory(trajectory)
         self.on_trajectory(trajectory)
         self.backend.execute(trajectory, self.should_stop)
@@ -163,7 +176,30 @@ class Arm:
                                     self.config.sample_period_s, label=label)
         self._run(trajectory, p)
 
+    def wait_until_still(self, timeout_s: float = 3.0, still_s: float = 0.25, tolerance_rad: float = 1e-4) -> bool:
+        """Wait until the measured joints have not moved by more than ``tolerance_rad`` for
+        ``still_s`` (wall clock; the arm may still be braking after a stop); False after
+        ``timeout_s``. Raises Cancelled when ``should_stop()`` turns true."""
+        deadline = time.monotonic() + timeout_s
+        last_q = self.backend.joint_positions()
+        last_change = time.monotonic()
+        while True:
+            if self.should_stop():
+                raise Cancelled("stopped while waiting for the arm to come to rest")
+            now = time.monotonic()
+            if now - last_change >= still_s:
+                return True
+            if now > deadline:
+                LOG.warning("the arm did not come to rest within %.1f s; going on", timeout_s)
+                return False
+            time.sleep(0.01)
+            q = self.backend.joint_positions()
+            if np.abs(q - last_q).max() > tolerance_rad:
+                last_q, last_change = q, time.monotonic()
+
     def set_gripper(self, width_m: float) -> float:
+        if self.should_stop():
+            raise Cancelled("cancelled before the gripper moved")
         return self.backend.command_gripper(width_m, self.should_stop)
 
     def open_gripper(self) -> float:

@@ -1,8 +1,10 @@
-"""The ROS side of one VPG step (used by executor_node): waits for the heightmap before, converts
-the goal to a ``step.PrimitiveRequest``, runs ``step.execute_step`` (the executor's rules, shared
-with the in-process cell), waits for the heightmap after (the first whose source stamp is later
-than the end of the motion, arm at home) and publishes the Transition; plus the autonomous loop.
-Not a Node: it is handed the node's entities so the node file stays thin."""
+"""The ROS side of one VPG step (used by executor_node): converts the goal to a
+``step.PrimitiveRequest`` and checks it (``step.validate_request``: a bad goal is refused before
+anything waits, moves or is recorded), waits for the heightmap before, runs ``step.execute_step``
+(the executor's rules, shared with the in-process cell), waits for the heightmap after (the first
+whose source stamp is later than the end of the motion, arm at home) and publishes the
+Transition; plus the autonomous loop. ``stopping`` (set when the node shuts down) ends every wait
+and motion at once. Not a Node: it is handed the node's entities so the node file stays thin."""
 from __future__ import annotations
 
 import dataclasses
@@ -19,8 +21,10 @@ from vpg_perception.ros_conversions import msg_to_heightmap, stamp_to_ns
 from vpg_perception.task import Primitive
 
 from .config import ExecutorConfig
-from .motion import Arm
-from .step import PrimitiveRequest, StepResult, execute_step
+from .motion import Arm, Cancelled
+from .step import InvalidRequest, PrimitiveRequest, StepResult, execute_step, validate_request
+
+SHUTTING_DOWN = "executor_node is shutting down"
 
 
 @dataclasses.dataclass
@@ -43,11 +47,17 @@ class GoalOutcome:
 
 
 def request_of(action: Action) -> PrimitiveRequest:
-    """The library form of an Action message; an empty pose means the cell centre."""
-    p = action.pose.pose.position
+    """The library form of an Action message, whatever it holds (``validate_request`` judges it);
+    a pose with x and y both 0 means the cell centre."""
+    p, o = action.pose.pose.position, action.pose.pose.orientation
     xy = None if abs(p.x) + abs(p.y) < 1e-9 else (float(p.x), float(p.y))
-    return PrimitiveRequest(Primitive.parse(action.primitive), int(action.pixel_row), int(action.pixel_col),
-                            int(action.rotation_index), float(action.angle), float(action.grasp_depth), xy)
+    try:
+        primitive = Primitive.parse(action.primitive)
+    except ValueError:
+        primitive = int(action.primitive)
+    return PrimitiveRequest(primitive, int(action.pixel_row), int(action.pixel_col), int(action.rotation_index),
+                            float(action.angle), float(action.grasp_depth), xy, str(action.pose.header.frame_id),
+                            float(p.z), (float(o.x), float(o.y), float(o.z), float(o.w)))
 
 
 def _time_msg(ns: int) -> Time:
@@ -67,6 +77,7 @@ class StepRunner:
         self.busy = threading.Lock()
         self._heightmap_cv = threading.Condition()
         self._heightmap = None
+        self.stopping = threading.Event()
         self.log = node.get_logger()
         # For /diagnostics: steps run, steps that failed, the last outcome's message.
         self.steps, self.failures, self.last_message, self.last_ok = 0, 0, "idle", True
@@ -77,15 +88,34 @@ class StepRunner:
             self._heightmap_cv.notify_all()
 
     def wait_heightmap(self, newer_than_ns: int, timeout_s: float):
-        """The latest heightmap with a source stamp > ``newer_than_ns``, or None after ``timeout_s``."""
+        """The latest heightmap with a source stamp > ``newer_than_ns``, or None after ``timeout_s``
+        or once ``stopping`` is set."""
         deadline = time.monotonic() + timeout_s
         with self._heightmap_cv:
             while self._heightmap is None or stamp_to_ns(self._heightmap.header.stamp) <= newer_than_ns:
                 remaining = deadline - time.monotonic()
-                if remaining <= 0:
+                if remaining <= 0 or self.stopping.is_set():
                     return None
                 self._heightmap_cv.wait(timeout=min(remaining, 0.1))
             return self._heightmap
+
+    def stop(self, spin_once, timeout_s: float) -> bool:
+        """Stop whatever runs (a goal or an autonomous step: the arm brakes where it is, no
+        recovery) and wait, calling ``spin_once()`` so that the goal's result still goes out, until
+        it has ended; False (logged) when it had not after ``timeout_s``."""
+        self.stopping.set()
+        if not self.busy.locked():
+            return True
+        self.log.info(f"{SHUTTING_DOWN}: stopping the running primitive")
+        deadline = time.monotonic() + timeout_s
+        while self.busy.locked() and time.monotonic() < deadline:
+            spin_once()
+        if self.busy.locked():
+            self.log.error(f"the running primitive did not stop within {timeout_s} s")
+            return False
+        for _ in range(10):  # the ended goal's result is sent from the node's executor
+            spin_once()
+        return True
 
     def run_step(self, action: Action, on_phase, should_stop) -> GoalOutcome:
         outcome = self._run_step(action, on_phase, should_stop)
@@ -95,24 +125,40 @@ class StepRunner:
         return outcome
 
     def _run_step(self, action: Action, on_phase, should_stop) -> GoalOutcome:
+        request = request_of(action)
+        try:
+            validate_request(request, self.cell, self.config)
+        except InvalidRequest as error:
+            self.log.warning(f"refused /vpg/execute goal: {error}")
+            return GoalOutcome(False, f"refused: {error}")
         before_msg = self.wait_heightmap(-1, self.heightmap_timeout_s)
         if before_msg is None:
+            if self.stopping.is_set():
+                return GoalOutcome(False, f"{SHUTTING_DOWN}; nothing was done", cancelled=True)
             return GoalOutcome(False, f"no /vpg/heightmap within {self.heightmap_timeout_s} s; is heightmap_node running?")
         before = msg_to_heightmap(before_msg)
         if self.recording is not None:
             self.recording.write_action(action)
-        arm = Arm(self.backend, self.cell, self.config, on_phase=on_phase, should_stop=should_stop)
+        arm = Arm(self.backend, self.cell, self.config, on_phase=on_phase,
+                  should_stop=lambda: self.stopping.is_set() or should_stop())
         after_msgs = []
 
         def observe_after():
             end_ns = self.node.get_clock().now().nanoseconds
             on_phase("observe")
             msg = self.wait_heightmap(max(end_ns, stamp_to_ns(before_msg.header.stamp)), self.heightmap_timeout_s)
+            if msg is None and self.stopping.is_set():
+                raise Cancelled(f"{SHUTTING_DOWN} (no heightmap after the motion awaited)")
             after_msgs.append(msg)
             return msg_to_heightmap(msg) if msg is not None else None
 
-        result = execute_step(arm, self.cell, self.config, request_of(action), before, observe_after)
+        result = execute_step(arm, self.cell, self.config, request, before, observe_after,
+                              recovery_should_stop=self.stopping.is_set)
         if not result.ok:
+            if self.stopping.is_set():
+                outcome = GoalOutcome.of(result)
+                outcome.message = f"{SHUTTING_DOWN}: {outcome.message}"
+                return outcome
             if not result.cancelled:
                 self.log.warning(result.message)
             return GoalOutcome.of(result)
@@ -140,23 +186,25 @@ class StepRunner:
             goal_handle.publish_feedback(ExecutePrimitive.Feedback(phase=phase))
 
         try:
-            outcome = self.run_step(goal_handle.request.action, on_phase, lambda: goal_handle.is_cancel_requested)
-        except Exception as error:  # the server must answer every goal, whatever broke
-            self.log.error(f"primitive crashed: {error!r}")
-            outcome = GoalOutcome(False, f"internal error: {error!r}")
+            try:
+                outcome = self.run_step(goal_handle.request.action, on_phase, lambda: goal_handle.is_cancel_requested)
+            except Exception as error:  # the server must answer every goal, whatever broke
+                self.log.error(f"primitive crashed: {error!r}")
+                outcome = GoalOutcome(False, f"internal error: {error!r}")
+            result.success, result.message = outcome.success, outcome.message
+            result.grasp_success, result.gripper_width = outcome.grasp_success, outcome.gripper_width_m
+            result.change_detected, result.reward = outcome.change_detected, outcome.reward
+            if outcome.cancelled and goal_handle.is_cancel_requested:
+                goal_handle.canceled()
+            elif outcome.success:
+                on_phase("done")
+                goal_handle.succeed()
+            else:
+                goal_handle.abort()
+            return result
         finally:
+            # Only now: ``stop`` waits on it, and the goal's state must be set by then.
             self.busy.release()
-        result.success, result.message = outcome.success, outcome.message
-        result.grasp_success, result.gripper_width = outcome.grasp_success, outcome.gripper_width_m
-        result.change_detected, result.reward = outcome.change_detected, outcome.reward
-        if outcome.cancelled:
-            goal_handle.canceled()
-        elif outcome.success:
-            on_phase("done")
-            goal_handle.succeed()
-        else:
-            goal_handle.abort()
-        return result
 
     def autonomous_loop(self, client, stop_event: threading.Event, explore: bool, max_actions: int,
                         policy_timeout_s: float) -> None:

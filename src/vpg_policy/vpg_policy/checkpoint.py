@@ -13,6 +13,7 @@ import logging
 import os
 import pathlib
 import pickle
+import warnings
 from typing import Any
 
 import numpy as np
@@ -112,18 +113,30 @@ def save_checkpoint(trainer, path: str | os.PathLike, include_replay: bool = Tru
 
 
 def read_checkpoint(path: str | os.PathLike, device: torch.device | str = "cpu") -> dict[str, Any]:
-    """The verified payload of ``path``; raises CheckpointError saying what is wrong."""
+    """The verified payload of ``path``; raises CheckpointError saying, in one line, what is wrong."""
     path = pathlib.Path(path)
+    if path.is_dir():
+        raise CheckpointError(f"checkpoint {path} is a directory, not a checkpoint file: name a .pt file in it")
     if not path.is_file():
-        raise CheckpointError(f"checkpoint {path} does not exist: train first, or set weights_path to a saved one")
+        raise CheckpointError(f"checkpoint {path} does not exist: train first, or name a saved checkpoint")
     try:
-        payload = torch.load(path, map_location=device, weights_only=True)
-    except (pickle.UnpicklingError, RuntimeError, EOFError, ValueError, KeyError, OSError, AttributeError,
-            TypeError, IndexError) as error:
-        raise CheckpointError(f"checkpoint {path} is damaged or not a plain-tensor checkpoint ({error}); "
-                              "delete it or point weights_path at a good one") from error
+        with warnings.catch_warnings():
+            # torch warns about the pickle protocol of a foreign file before refusing it anyway.
+            warnings.filterwarnings("ignore", message="Detected pickle protocol")
+            payload = torch.load(path, map_location=device, weights_only=True)
+    except pickle.UnpicklingError as error:
+        # torch's own text suggests weights_only=False, i.e. running whatever the file asks for:
+        # that is the attack, so its advice is not passed on.
+        raise CheckpointError(f"checkpoint {path} is not a safe checkpoint: it is not made of plain tensors "
+                              "(a pickle that could run code when loaded, or not a checkpoint at all), so it "
+                              "was refused unread; do not load it by other means: use a checkpoint written by "
+                              "`vpg train` or policy_node") from error
+    except Exception as error:  # whatever a damaged file makes torch raise, the answer is the same
+        raise CheckpointError(f"checkpoint {path} is not a safe checkpoint: it is truncated or damaged "
+                              f"({type(error).__name__}); restore it from a good copy or train again") from error
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise CheckpointError(f"{path} is not a {FORMAT} checkpoint")
+        raise CheckpointError(f"checkpoint {path} is not a {FORMAT} checkpoint: use one written by `vpg train` "
+                              "or policy_node")
     if payload.get("sha256") != payload_digest(payload):
         raise CheckpointError(f"checkpoint {path} fails its SHA-256 check: it was modified after saving; "
                               "restore it from a good copy")
@@ -135,12 +148,12 @@ def load_checkpoint(trainer, path: str | os.PathLike, resume: bool = True) -> di
     iteration count, replay buffer and random state. Raises CheckpointError on a wrong architecture."""
     payload = read_checkpoint(path, trainer.device)
     expected = trainer.config.architecture()
-    if payload["architecture"] != expected:
-        raise CheckpointError(f"checkpoint {path} holds a {payload['architecture']} network but this policy is "
+    if payload.get("architecture") != expected:
+        raise CheckpointError(f"checkpoint {path} holds a {payload.get('architecture')} network but this policy is "
                               f"{expected}: set network/method/num_rotations to match, or use another checkpoint")
     try:
         trainer.network.load_state_dict(payload["model"], strict=True)
-    except RuntimeError as error:
+    except (RuntimeError, KeyError, TypeError, AttributeError) as error:
         raise CheckpointError(f"checkpoint {path} does not fit the {expected} network: {error}") from error
     if resume:
         trainer.optimizer.load_state_dict(payload["optimizer"])

@@ -56,6 +56,11 @@ class Decision:
 class PolicyCore:
     def __init__(self, config: PolicyConfig, heightmap_size_px: int = 224, buffer_size: int = 16,
                  weights_path: str = "", checkpoint_dir: str = "", resume: bool = False):
+        # Checked even when resuming from latest.pt: /vpg/reset_weights goes back to weights_path.
+        if weights_path and not pathlib.Path(weights_path).is_file():
+            kind = "is a directory, not a checkpoint file" if pathlib.Path(weights_path).is_dir() else "does not exist"
+            raise CheckpointError(f"weights {weights_path} {kind}: name an existing checkpoint, or '' for the "
+                                  "seeded initial weights")
         self.config = config
         self.size = heightmap_size_px
         self.trainer = Trainer(config, heightmap_size_px=heightmap_size_px)

@@ -1,17 +1,21 @@
 """policy_node: serves /vpg/select_action on the latest /vpg/heightmap, learns online from
 /vpg/transitions (training mode, on its own thread), publishes Q heat maps for viewers and
-resets its weights on /vpg/reset_weights. The work is done by PolicyCore (no ROS there)."""
+resets its weights on /vpg/reset_weights. The work is done by PolicyCore (no ROS there).
+Every select_action request is answered: with an action, a reason, or "busy" when two are already
+in hand. A weights value that names no file, or that ROS precedence overrode, stops the node at
+start (exit 2, one line), as does a checkpoint that is not safe to load."""
 from __future__ import annotations
 
 import os
 import queue
+import sys
 import threading
 
 import rclpy
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 from std_srvs.srv import Trigger
 from vpg_interfaces.msg import Heightmap, Transition as TransitionMsg
@@ -21,28 +25,26 @@ from vpg_perception.ros_conversions import msg_to_heightmap, numpy_to_image, sta
 from vpg_perception.task import Primitive
 
 from .action_selection import q_map_heat_image
+from .checkpoint import CheckpointError
 from .config import CELL_PARAMETERS, PolicyConfig, field_defaults, heightmap_size_px
-from .policy_core import PolicyCore, PolicyUnavailable
+from .policy_core import LATEST_CHECKPOINT, PolicyCore, PolicyUnavailable
+from .weights_parameter import check_weights, command_line_weights
 
 NODE_PARAMETERS = {"weights": "weights/vpg_default.pt", "checkpoint_dir": "", "resume": False, "training": False,
                    "max_heightmap_age_s": 10.0, "save_interval": 50, "heightmap_buffer": 16, "publish_q_maps": True}
-
-
-def resolve_weights_path(path: str) -> str:
-    """A relative ``weights`` path is taken from the working directory, else from the repository
-    (so the shipped default works wherever the node is started); "" stays "" (seeded weights)."""
-    if not path or os.path.isabs(path) or os.path.exists(path):
-        return path
-    try:
-        from vpg_perception.cell_config import find_config_dir
-        candidate = find_config_dir().parent / path
-    except FileNotFoundError:
-        return path
-    return str(candidate) if candidate.exists() else path
+# /vpg/select_action: one decision runs at a time (they share the network) and one more may wait
+# for it; a further request is answered at once with success=false "busy ...". So at most two
+# executor threads are ever in this service, the rest keep taking requests, and every request is
+# answered. The old mutually exclusive group left requests untaken in the service queue while a
+# decision ran, and its default depth of 10 overwrote all but the newest 10 of them.
+SELECT_IN_HAND = 2
+# Deep enough that a burst of concurrent callers is held until the executor takes it (and that as
+# many answers fit in the reply queue): the requests are a few bytes each.
+SELECT_QUEUE_DEPTH = 256
 
 
 class PolicyNode(Node):
-    def __init__(self):
+    def __init__(self, argv: list[str] | None = None):
         super().__init__("policy_node")
         # The cell's "/**" parameters first: the grid size, and the jaw that the jaw_* fields default
         # to (a jaw_* value given to this node, e.g. a checkpoint's by `vpg evaluate`, still wins).
@@ -51,8 +53,16 @@ class PolicyNode(Node):
         values = {name: self.declare_parameter(name, default).value for name, default in field_defaults(cell).items()}
         p = {name: self.declare_parameter(name, default).value for name, default in NODE_PARAMETERS.items()}
         self.params = p
-        self.core = PolicyCore(PolicyConfig.from_mapping(values), heightmap_size_px(cell), p["heightmap_buffer"],
-                               resolve_weights_path(p["weights"]), p["checkpoint_dir"], p["resume"])
+        given = command_line_weights(sys.argv if argv is None else argv, self.get_fully_qualified_name())
+        weights = check_weights(p["weights"], given, self.get_name())
+        try:
+            self.core = PolicyCore(PolicyConfig.from_mapping(values), heightmap_size_px(cell), p["heightmap_buffer"],
+                                   weights, p["checkpoint_dir"], p["resume"])
+        except CheckpointError as error:
+            resumed = p["resume"] and p["checkpoint_dir"] and os.path.isfile(
+                os.path.join(p["checkpoint_dir"], LATEST_CHECKPOINT))
+            field = f"checkpoint_dir (resume from its {LATEST_CHECKPOINT})" if resumed else "weights"
+            raise CheckpointError(f"parameter {field}: {error}; not starting") from error
         c = self.core.config
         self.get_logger().info(f"{c.architecture()} on {self.core.trainer.device}, "
                                f"training={p['training']}, iteration {self.core.iteration}; jaw opening "
@@ -64,8 +74,11 @@ class PolicyNode(Node):
                                  callback_group=MutuallyExclusiveCallbackGroup())
         self.create_subscription(TransitionMsg, "/vpg/transitions", self.transition_callback, 50,
                                  callback_group=MutuallyExclusiveCallbackGroup())
+        self.select_slots = threading.Semaphore(SELECT_IN_HAND)
         self.create_service(SelectAction, "/vpg/select_action", self.select_callback,
-                            callback_group=MutuallyExclusiveCallbackGroup())
+                            qos_profile=QoSProfile(depth=SELECT_QUEUE_DEPTH, history=HistoryPolicy.KEEP_LAST,
+                                                   reliability=ReliabilityPolicy.RELIABLE),
+                            callback_group=ReentrantCallbackGroup())
         self.create_service(Trigger, "/vpg/reset_weights", self.reset_callback,
                             callback_group=MutuallyExclusiveCallbackGroup())
         self.q_publishers = {Primitive.PUSH: self.create_publisher(Image, "/vpg/q_maps/push", 1),
@@ -81,6 +94,17 @@ class PolicyNode(Node):
             self.get_logger().warning(f"heightmap rejected: {error}", throttle_duration_sec=5.0)
 
     def select_callback(self, request, response):
+        if not self.select_slots.acquire(blocking=False):
+            response.success = False
+            response.message = (f"busy: {SELECT_IN_HAND} select_action requests are in hand (one decision at a "
+                                "time); call again when one of yours is answered")
+            return response
+        try:
+            return self._select(request, response)
+        finally:
+            self.select_slots.release()
+
+    def _select(self, request, response):
         try:
             decision = self.core.decide(bool(request.explore), list(request.allowed_primitives),
                                         float(self.params["max_heightmap_age_s"]))
@@ -165,7 +189,12 @@ def main(args=None):
     rclpy.init(args=args)
     node = None
     try:
-        node = PolicyNode()
+        try:
+            node = PolicyNode(args)
+        except CheckpointError as error:
+            # A refused checkpoint is the caller's to fix: the reason, in one line, not a traceback.
+            rclpy.logging.get_logger("policy_node").fatal(str(error))
+            return 2
         executor = MultiThreadedExecutor(num_threads=4)
         executor.add_node(node)
         executor.spin()

@@ -25,8 +25,8 @@ from vpg_sim_bridge.gripper import Gripper
 from vpg_sim_bridge.objects import BlockAsset, load_block_asset
 from vpg_sim_bridge.renderer import MirrorObject, MirrorRenderer, VisualSnapshot
 from vpg_sim_bridge.robot_urdf import UR5_JOINT_NAMES, GripperGeometry, ur5_rg2_urdf
-from vpg_sim_bridge.scenes import DropSettings, random_drop
-from vpg_sim_bridge.test_cases import PlacedObject, parse_test_case, shifted_arrangement
+from vpg_sim_bridge.scenes import DEFAULT_MAX_OBJECTS, DropSettings, ScenePlan, plan_scene
+from vpg_sim_bridge.test_cases import PlacedObject, load_frame_fit
 from vpg_sim_bridge.trajectory_follower import (FollowedTrajectory, JointLimits, TrajectoryRejected,
                                                 make_trajectory)
 
@@ -83,10 +83,11 @@ class SimCell:
                  physics: PhysicsSettings = PhysicsSettings(), drop: DropSettings = DropSettings(),
                  render: RenderSettings = RenderSettings(), shared_params: dict | None = None,
                  calibration_target: CheckerboardTarget | None = None,
-                 true_camera_pose: Sequence[float] | None = None):
+                 true_camera_pose: Sequence[float] | None = None, max_objects: int = DEFAULT_MAX_OBJECTS):
         """``calibration_target``: draw that checkerboard on the tool (for ``vpg calibrate``; off in
         normal scenes). ``true_camera_pose`` (x y z qx qy qz qw in base_link): where the simulated
-        camera really is, when that differs from ``config``'s (calibrated) camera_pose; None = the same."""
+        camera really is, when that differs from ``config``'s (calibrated) camera_pose; None = the same.
+        ``max_objects``: the most objects ``reset_scene`` takes (a random drop, or a test case's lines)."""
         self.config = config
         self.calibration_target = calibration_target
         self.camera = config.camera
@@ -98,6 +99,10 @@ class SimCell:
         self.physics = physics
         self.drop = drop
         self.render_settings = render
+        self.max_objects = int(max_objects)
+        if self.max_objects < 1:
+            raise ValueError(f"max_objects must be >= 1, got {max_objects}")
+        self._frame_fit: dict[str, np.ndarray] | None = None
         if shared_params is None:
             shared_params = read_node_parameters(config.source) if config.source else {}
         self.limits = joint_limits_from_config(shared_params)
@@ -209,28 +214,42 @@ class SimCell:
         written for seed 0; for another seed moved rigidly by a few millimetres and degrees, see
         ``test_cases.shifted_arrangement``, so repeated test runs differ).
 
-        The robot goes to its home pose with the gripper open; returns the objects in the workspace.
+        The request is checked first (``plan_scene``: any test-case file, no roots); on a ValueError
+        or OSError the current scene is left as it was. Then ``build_scene``: the robot goes to its
+        home pose with the gripper open; returns the objects in the workspace.
         ``restart_clock``: simulated time starts again at 0, so what follows is exactly what a fresh
         cell would do with this seed (float times late in a long run round differently, and contacts
         amplify that); not for sim_node, whose /clock must never go back.
         """
+        return self.build_scene(self.plan_scene(num_objects, test_case, seed), restart_clock)
+
+    def plan_scene(self, num_objects: int = 10, test_case: str | None = None, seed: int = 0,
+                   roots: Sequence[str | pathlib.Path] | None = None) -> ScenePlan:
+        """``scenes.plan_scene`` for this cell's workspace, drop settings and ``max_objects``; pure
+        (no PyBullet call), so another thread may run it while this one steps."""
+        if test_case and self._frame_fit is None:
+            self._frame_fit = load_frame_fit()
+        return plan_scene(self.config.workspace, num_objects, test_case, seed, self.drop, self.max_objects,
+                          roots, self._frame_fit)
+
+    def build_scene(self, plan: ScenePlan, restart_clock: bool = False) -> int:
+        """Replace the scene with a checked ``plan`` (see ``reset_scene``); objects in the workspace."""
         if restart_clock:
             self._steps = 0
+        # Block assets first: a mesh file that cannot be read fails here, while the old scene stands.
+        for mesh in sorted({obj.mesh for obj in plan.objects}):
+            self._asset(mesh)
         self._build_world()
-        if test_case:
-            ws = self.config.workspace
-            placed = [o for o in shifted_arrangement(parse_test_case(test_case), int(seed))
-                      if ws.contains_xy(o.position[0], o.position[1]) and o.position[2] > ws.z_min - 0.05]
-            for obj in placed:
+        if plan.dropped:
+            self._p.setPhysicsEngineParameter(numSolverIterations=self.physics.scene_solver_iterations)
+            self._drop_objects(plan.objects)
+            self._p.setPhysicsEngineParameter(numSolverIterations=self.physics.solver_iterations)
+        else:
+            for obj in plan.objects:
                 self._add_object(obj)
             self._settle(max_s=1.0)
-        else:
-            self._p.setPhysicsEngineParameter(numSolverIterations=self.physics.scene_solver_iterations)
-            self._drop_objects(random_drop(int(num_objects), self.config.workspace, int(seed), self.drop))
-            self._p.setPhysicsEngineParameter(numSolverIterations=self.physics.solver_iterations)
         count = self.objects_in_workspace()
-        LOG.info("scene reset (%s): %d objects in the workspace",
-                 f"test case {test_case}" if test_case else f"{num_objects} random, seed {seed}", count)
+        LOG.info("scene reset (%s): %d objects in the workspace", plan.description, count)
         return count
 
     def _drop_objects(self, placed: Sequence[PlacedObject]) -> None:

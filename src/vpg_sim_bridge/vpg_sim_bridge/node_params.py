@@ -25,7 +25,16 @@ NODE_DEFAULTS = {
     "test_case": "",
     # Draw the "/**" calibration_* checkerboard on the tool (for `vpg calibrate`).
     "calibration_target": False,
+    # The most objects of one scene: a /sim/reset random drop (num_objects) or the object lines of a
+    # test-case file; more is refused before the scene changes. 60 drop in about 2.5 s of one core.
+    "max_objects": 60,
+    # /sim/reset answers within this many seconds (wall clock), whatever happens in the cell.
+    "reset_timeout_s": 30.0,
 }
+# Folders (string array) whose test-case files /sim/reset may open, besides the shipped cases
+# (test_cases.shipped_test_case_roots()); a path is resolved (symlinks, "..") before the check. Unset
+# = the shipped cases only. Declared by type: an empty list has no type in a parameter file.
+TEST_CASE_ROOTS = "test_case_roots"
 # Where the simulated camera really is (x y z qx qy qz qw, base_link), when it should differ from the
 # "/**" camera_pose that perception uses (to test a calibration); unset = camera_pose. A double
 # array with no default: declared by type, so the node runs without it.

@@ -4,16 +4,31 @@ Like upstream ``add_objects``: a random mesh per object, colour ``i % 10`` of th
 uniform inside the workspace shrunk by ``margin_m`` on every side, z ``drop_height_m``, three random
 Euler angles. The cell drops them one after another at ``interval_s`` of simulated time instead of
 upstream's 2 s per object, then settles until every object is still.
+
+``plan_scene`` checks a whole scene request (object count, seed, test-case file) and returns what
+the cell builds, so nothing in the world changes before a request is known to be good.
 """
 from __future__ import annotations
 
 import dataclasses
+import pathlib
+from typing import Sequence
 
 import numpy as np
 
 from vpg_perception.cell_config import Workspace
 from vpg_sim_bridge.objects import MESH_NAMES, UPSTREAM_COLORS
-from vpg_sim_bridge.test_cases import PlacedObject, rot_x, rot_y, rot_z
+from vpg_sim_bridge.test_cases import (PlacedObject, TestCaseError, load_frame_fit, read_test_case, resolve_test_case,
+                                       rot_x, rot_y, rot_z, shifted_arrangement)
+
+# Most objects one scene may hold (random drop, or object lines of a test-case file). A 60-object drop
+# resets in about 2.5 s of one core; 100000 would hold the cell for hours.
+DEFAULT_MAX_OBJECTS = 60
+# Seeds feed numpy's default_rng, which takes non-negative integers only.
+MAX_SEED = 2**63 - 1
+# A test-case object counts as on the table (placed) within this much below the workspace floor;
+# lower ones are the parked objects of upstream files (fallen off, hundreds of metres down).
+PARKED_BELOW_M = 0.05
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,3 +61,65 @@ def random_drop(num_objects: int, workspace: Workspace, seed: int,
                                     (float(x), float(y), settings.drop_height_m + workspace.z_min),
                                     rot_x(a) @ rot_y(b) @ rot_z(c)))
     return objects
+
+
+@dataclasses.dataclass(frozen=True)
+class ScenePlan:
+    """A checked scene request: the objects to put in the cell, and how.
+
+    ``dropped``: a random drop (objects fall one after another, then settle); else a test case,
+    placed as written and settled briefly. ``description``: for replies and logs.
+    """
+
+    objects: tuple[PlacedObject, ...]
+    dropped: bool
+    description: str
+
+
+def plan_scene(workspace: Workspace, num_objects: int, test_case: str | pathlib.Path | None, seed: int,
+               settings: DropSettings = DropSettings(), max_objects: int = DEFAULT_MAX_OBJECTS,
+               roots: Sequence[str | pathlib.Path] | None = None,
+               frame_fit: dict[str, np.ndarray] | None = None) -> ScenePlan:
+    """Check a scene request completely and return what to build; touches no world.
+
+    ``test_case`` (a file or a shipped case's name; None or "" = random drop of ``num_objects``) is
+    resolved as ``test_cases.resolve_test_case`` resolves it under ``roots`` (None: any file, for
+    in-process callers), read and checked as ``test_cases.read_test_case`` checks it, then moved by
+    ``seed`` (``shifted_arrangement``); objects off the workspace are parked (left out), objects in it
+    must not float above it, and at least one must be in it. Raises ValueError (TestCaseError for a
+    file) or OSError (FileNotFoundError) naming what is wrong.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) <= MAX_SEED:
+        raise ValueError(f"seed must be an integer in 0..2^63-1, got {seed!r}")
+    seed = int(seed)
+    if isinstance(max_objects, bool) or not isinstance(max_objects, (int, np.integer)) or max_objects < 1:
+        raise ValueError(f"max_objects must be an integer >= 1, got {max_objects!r}")
+    if test_case:
+        path = resolve_test_case(test_case, roots)
+        fit = frame_fit if frame_fit is not None else load_frame_fit()
+        written = read_test_case(path, fit, int(max_objects), shown_as=str(test_case))
+        placed = []
+        for obj in shifted_arrangement(written, seed):
+            x, y, z = obj.position
+            if not (workspace.contains_xy(x, y) and z > workspace.z_min - PARKED_BELOW_M):
+                continue
+            if z > workspace.z_max:
+                line = int(obj.name.removeprefix("object_")) + 1
+                raise TestCaseError(f"test case {test_case}, line {line}: position Z = {z:g} m is above the "
+                                    f"workspace top (z_max {workspace.z_max:g} m); objects rest on the table")
+            placed.append(obj)
+        if not placed:
+            raise TestCaseError(
+                f"test case {test_case}: none of its {len(written)} objects is in the workspace (x "
+                f"{workspace.x_min:g}..{workspace.x_max:g}, y {workspace.y_min:g}..{workspace.y_max:g}, z above "
+                f"{workspace.z_min - PARKED_BELOW_M:g} m, base_link); objects elsewhere are parked and left out")
+        parked = len(written) - len(placed)
+        return ScenePlan(tuple(placed), False,
+                         f"test case {test_case}, seed {seed}: {len(placed)} objects placed"
+                         + (f", {parked} parked off the workspace" if parked else ""))
+    if isinstance(num_objects, bool) or not isinstance(num_objects, (int, np.integer)):
+        raise ValueError(f"num_objects must be an integer, got {num_objects!r}")
+    if not 0 <= int(num_objects) <= max_objects:
+        raise ValueError(f"num_objects must be in 0..{max_objects} (max_objects), got {num_objects}")
+    objects = random_drop(int(num_objects), workspace, seed, settings)
+    return ScenePlan(tuple(objects), True, f"{len(objects)} random objects, seed {seed}")

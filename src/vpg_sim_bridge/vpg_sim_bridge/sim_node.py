@@ -3,18 +3,31 @@
 Only the main thread touches the cell: it steps physics (SimRunner) and runs the commands that the
 subscriptions and /sim/reset (executor thread) queue for it. Camera frames render in a child process
 (CameraStream), so a render never holds up physics. Every stamp is simulated time, also on /clock.
+
+/sim/reset checks the whole request in the executor thread first (``SimCell.plan_scene``: object
+count up to ``max_objects``, seed, the test-case file under the test-case roots, read and checked
+line by line); a refusal answers at once and the scene stays as it was. Only a good request goes
+to the main thread, and the answer comes within ``reset_timeout_s``.
+
+Shutdown (SIGINT, SIGTERM): the loop stops, then the camera thread, then the executor, and only then
+is the ROS context shut down, so nothing publishes on a dead context.
 """
 from __future__ import annotations
 
+import pathlib
 import queue
+import signal
 import threading
+import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -28,10 +41,61 @@ from vpg_sim_bridge import ros_messages as conv
 from vpg_sim_bridge.camera import oblique_camera_pose
 from vpg_sim_bridge.camera_stream import CameraStream
 from vpg_sim_bridge.cell import SimCell, TrajectoryRejected
-from vpg_sim_bridge.node_params import NODE_DEFAULTS, TRUE_CAMERA_POSE, shared_defaults
+from vpg_sim_bridge.node_params import NODE_DEFAULTS, TEST_CASE_ROOTS, TRUE_CAMERA_POSE, shared_defaults
+from vpg_sim_bridge.scenes import ScenePlan
 from vpg_sim_bridge.sim_runner import RunnerSettings, SimRunner
+from vpg_sim_bridge.test_cases import shipped_test_case_roots
 
-RESET_TIMEOUT_S = 120.0
+
+class QueuedReset:
+    """A checked scene plan waiting for the main thread, and the answer its caller gets in time.
+
+    The main thread calls ``run``; the service thread calls ``wait``, which drops the build if the
+    main thread has not started it by the deadline (so a late build never changes the scene after
+    its caller was told it did not), then ``answer``.
+    """
+
+    def __init__(self, plan: ScenePlan, build_scene):
+        self.plan = plan
+        self._build_scene = build_scene
+        self._done = threading.Event()
+        self._lock = threading.Lock()
+        self._started = self._dropped = False
+        self.count: int | None = None
+        self.error: Exception | None = None
+
+    def run(self) -> None:
+        with self._lock:
+            if self._dropped:
+                return
+            self._started = True
+        try:
+            self.count = self._build_scene(self.plan)
+        except (OSError, ValueError) as error:
+            self.error = error
+        finally:
+            self._done.set()
+
+    def wait(self, timeout_s: float, stopping: threading.Event) -> None:
+        deadline = time.monotonic() + timeout_s
+        # Short waits: a shutdown must not hold this callback (and the executor) until the deadline.
+        while not self._done.wait(0.1) and not stopping.is_set() and time.monotonic() < deadline:
+            pass
+        with self._lock:
+            self._dropped = not self._done.is_set() and not self._started
+
+    def answer(self, timeout_s: float, stopping: bool) -> tuple[bool, str, int | None]:
+        """(success, message, objects in the workspace or None = the scene the caller already had)."""
+        if self.count is not None:
+            return True, self.plan.description, self.count
+        if self.error is not None:
+            return False, f"reset failed: {self.error}", None
+        if self._dropped:
+            return False, ("sim_node is shutting down; the scene is unchanged" if stopping else
+                           f"reset not started within reset_timeout_s = {timeout_s:g} s (the cell was busy); "
+                           "the scene is unchanged"), None
+        return False, (f"reset still running after reset_timeout_s = {timeout_s:g} s; the scene becomes "
+                       f"{self.plan.description} when it ends (see /sim/scene_state)"), None
 
 
 class SimNode(Node):
@@ -44,16 +108,27 @@ class SimNode(Node):
         elif value["camera_view"] != "config":
             raise ValueError(f"camera_view must be 'config' or 'oblique', got {value['camera_view']!r}")
         true_pose = self.declare_parameter(TRUE_CAMERA_POSE, Parameter.Type.DOUBLE_ARRAY).value
+        extra_roots = self.declare_parameter(TEST_CASE_ROOTS, Parameter.Type.STRING_ARRAY).value or []
+        self.test_case_roots = shipped_test_case_roots() + [pathlib.Path(r).expanduser().resolve()
+                                                            for r in extra_roots if r]
+        self.reset_timeout_s = float(value["reset_timeout_s"])
+        if not self.reset_timeout_s > 0:
+            raise ValueError(f"reset_timeout_s must be > 0, got {value['reset_timeout_s']}")
         self.config = CellConfig.from_parameters(shared, source="sim_node parameters")
         self.cell = SimCell(self.config, time_step_s=value["time_step_s"], shared_params=shared,
                             calibration_target=target_from_parameters(shared) if value["calibration_target"] else None,
-                            true_camera_pose=true_pose)
+                            true_camera_pose=true_pose, max_objects=int(value["max_objects"]))
         self.get_logger().info(f"camera pose (x y z qx qy qz qw): {list(self.cell.camera.pose_xyz_quat)}"
                                + (" (true_camera_pose; perception's camera_pose differs)" if true_pose else "")
                                + (", calibration target on the tool" if value["calibration_target"] else ""))
         self.joint_names = list(self.cell.limits.names)
         self.default_num_objects = int(value["default_num_objects"])
-        self.cell.reset_scene(self.default_num_objects, value["test_case"] or None, value["seed"])
+        # The start-up scene is the operator's choice (a read-only parameter): any file, but checked.
+        # Written by the main thread only; a refused reset reports it (the scene it left standing).
+        self.objects_now = self.cell.reset_scene(self.default_num_objects, value["test_case"] or None, value["seed"])
+        self.get_logger().info(f"test-case roots of /sim/reset: {', '.join(map(str, self.test_case_roots))}; "
+                               f"at most {self.cell.max_objects} objects")
+        self.stopping = threading.Event()
         self.runner = SimRunner(self.cell, RunnerSettings(
             value["real_time_factor"], value["clock_rate_hz"], value["joint_state_rate_hz"],
             value["camera_rate_hz"], value["scene_state_rate_hz"]))
@@ -104,26 +179,33 @@ class SimNode(Node):
 
     def reset_callback(self, request: ResetScene.Request, response: ResetScene.Response) -> ResetScene.Response:
         num = int(request.num_objects) or self.default_num_objects
-        done = threading.Event()
-
-        def reset():
-            try:
-                response.objects_in_workspace = self.cell.reset_scene(num, request.test_case or None, int(request.seed))
-                response.success = True
-                response.message = f"test case {request.test_case}" if request.test_case else f"{num} objects, seed {request.seed}"
-            except (OSError, ValueError) as error:
-                response.success, response.message = False, f"reset failed: {error}"
-                self.get_logger().error(response.message)
-            self.runner.resync()
-            done.set()
-        self.commands.put(reset)
-        if not done.wait(RESET_TIMEOUT_S):
-            response.success, response.message = False, f"reset did not finish within {RESET_TIMEOUT_S:.0f} s"
+        try:
+            plan = self.cell.plan_scene(num, request.test_case or None, int(request.seed), roots=self.test_case_roots)
+        except (OSError, ValueError) as error:
+            response.success, response.objects_in_workspace = False, self.objects_now
+            response.message = f"reset refused, the scene is unchanged: {error}"
+            self.get_logger().warning(response.message)
+            return response
+        reset = QueuedReset(plan, self.build_scene)
+        self.commands.put(reset.run)
+        reset.wait(self.reset_timeout_s, self.stopping)
+        response.success, response.message, count = reset.answer(self.reset_timeout_s, self.stopping.is_set())
+        response.objects_in_workspace = self.objects_now if count is None else count
+        if reset.error is not None:
+            self.get_logger().error(response.message)
         return response
 
+    def build_scene(self, plan: ScenePlan) -> int:
+        """Main thread: the new scene, then pacing from now (the build took wall time, not sim time)."""
+        try:
+            self.objects_now = self.cell.build_scene(plan)
+            return self.objects_now
+        finally:
+            self.runner.resync()
+
     def run(self) -> None:
-        """Run queued commands, step and publish until shutdown (main thread)."""
-        while rclpy.ok():
+        """Run queued commands, step and publish until ``stopping`` is set (main thread)."""
+        while not self.stopping.is_set() and rclpy.ok():
             while True:
                 try:
                     self.commands.get_nowait()()
@@ -139,7 +221,8 @@ class SimNode(Node):
                 self.finger_pub.publish(conv.joint_state(stamp, ["finger_width"], [self.cell.gripper_width()]))
             if due.scene_state:
                 states = self.cell.object_states()
-                self.scene_pub.publish(conv.scene_state(stamp, states, sum(s.in_workspace for s in states)))
+                self.objects_now = sum(s.in_workspace for s in states)
+                self.scene_pub.publish(conv.scene_state(stamp, states, self.objects_now))
                 self.diagnostics_pub.publish(conv.diagnostics(stamp, self.get_name(), {
                     "sim_time_s": f"{self.cell.sim_time_s:.3f}", "real_time_factor": f"{self.runner.measured_factor():.2f}",
                     "frames_published": self.camera.published, "frames_skipped": self.camera.skipped}))
@@ -155,27 +238,53 @@ def _spin(executor) -> None:
         pass
 
 
-def main(args=None):
-    rclpy.init(args=args)
+def main(args=None) -> int:
+    # No rclpy signal handlers: they shut the context down at once, while the loop and the camera
+    # thread still publish ("publisher's context is invalid"). Here a signal only asks the loop to
+    # stop; the context goes last.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     executor = SingleThreadedExecutor()
     spinner = threading.Thread(target=_spin, args=(executor,), daemon=True)
+    stop_requested = threading.Event()
+
+    def request_stop(signum, frame):
+        if stop_requested.is_set():
+            raise KeyboardInterrupt  # a second signal: stop now, even in the middle of a reset
+        stop_requested.set()
+        if node is not None:
+            node.stopping.set()
+    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    code = 0
     try:
-        node = SimNode()
-        executor.add_node(node)
-        spinner.start()
-        node.run()
+        try:
+            node = SimNode()
+        except (OSError, ValueError) as error:  # a bad parameter or start-up scene: say which, no traceback
+            get_logger("sim_node").fatal(f"sim_node cannot start: {error}")
+            code = 1
+        if node is not None:
+            if stop_requested.is_set():
+                node.stopping.set()
+            executor.add_node(node)
+            spinner.start()
+            node.run()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        rclpy.try_shutdown()
-        executor.shutdown()
+        if node is not None:
+            node.stopping.set()
+            node.camera.close()
+        executor.shutdown(timeout_sec=2.0)
         if spinner.is_alive():
             spinner.join(timeout=2.0)
         if node is not None:
-            node.camera.close()
             node.destroy_node()
+            node.cell.close()
+        rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return code
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

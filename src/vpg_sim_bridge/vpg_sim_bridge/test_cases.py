@@ -5,20 +5,41 @@ Orientation: ``R_world = Rx(A) @ Ry(B) @ Rz(C) @ P[mesh]`` with the per-mesh pre
 test-case frame is base_link. Positions are metres, angles radians.
 
 The 11 upstream files ship in the package's block-set folder (``test_cases_dir()``); a scene request
-names one of them by file name (``test-10-obj-00.txt``, or without ``.txt``) or gives any file's path.
+names one of them by file name (``test-10-obj-00.txt``, or without ``.txt``) or gives a file's path.
+Where the request comes from another process (sim_node's ``/sim/reset``), the path must lie under a
+configured root folder (``resolve_test_case(..., roots=...)``); in-process callers may name any file.
+A file is read and checked completely (``read_test_case``) before anything uses it.
 """
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
+import os
 import pathlib
+import stat
+from typing import Sequence
 
 import numpy as np
 
-from vpg_sim_bridge.objects import objects_dir
+from vpg_sim_bridge.objects import MESH_NAMES, VENDORED_OBJECTS_DIR, objects_dir
 
 FRAME_FIT_FILE = "test_case_frame_fit.json"
 TEST_CASES_SUBDIR = "test-cases"
+# A line is ten numbers of at most ~26 characters each: 1 KiB a line is generous, and bounds what a
+# request can make the node read.
+MAX_LINE_BYTES = 1024
+# Upstream files park the objects that fell off the table hundreds of metres down (z -1000 in
+# test-10-obj-04); anything farther than this is no position in metres.
+MAX_COORDINATE_M = 1.0e4
+MAX_ANGLE_RAD = 2 * math.pi
+MAX_PATH_CHARS = 4096  # PATH_MAX on Linux
+
+
+class TestCaseError(ValueError):
+    """A test-case request refused: the message names the file, the line and field, and what is wrong."""
+
+    __test__ = False  # not a pytest test class, despite its name
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,45 +85,186 @@ def test_cases_dir() -> pathlib.Path:
 test_cases_dir.__test__ = False
 
 
-def resolve_test_case(name_or_path: str | pathlib.Path) -> pathlib.Path:
-    """The test-case file a request means: an existing file as given, else a bare file name (with or
-    without ``.txt``) looked up in ``test_cases_dir()``.
+def shipped_test_case_roots() -> list[pathlib.Path]:
+    """The folders of the shipped test cases: the package's own and, where ``$VPG_OBJECTS_DIR`` is
+    set, that copy's ``test-cases/`` (each resolved, without duplicates)."""
+    roots = []
+    for folder in (VENDORED_OBJECTS_DIR / TEST_CASES_SUBDIR, test_cases_dir()):
+        folder = folder.resolve()
+        if folder not in roots:
+            roots.append(folder)
+    return roots
+
+
+def resolve_test_case(name_or_path: str | pathlib.Path,
+                      roots: Sequence[str | pathlib.Path] | None = None) -> pathlib.Path:
+    """The test-case file a request means.
+
+    ``roots`` None (an in-process caller, who may read its own files): an existing file as given,
+    else a bare file name (with or without ``.txt``) looked up in ``test_cases_dir()``.
+
+    ``roots`` given (a request from another process): a relative name is looked up under each root
+    in turn (with or without ``.txt``), an absolute path taken as given; either way the path is
+    resolved (symlinks and ``..``) and must then lie under one of the resolved roots. Nothing outside
+    them is opened or even tested for existence.
 
     Why bare names: a node's ``test_case`` parameter and ``/sim/reset`` come from other processes and
     machines, where the package's install path is not known to the caller.
     """
-    path = pathlib.Path(name_or_path).expanduser()
-    if path.is_file():
-        return path
-    if len(path.parts) == 1:
-        folder = test_cases_dir()
-        for candidate in (folder / path.name, folder / f"{path.name}.txt"):
-            if candidate.is_file():
-                return candidate
-    names = ", ".join(p.name for p in upstream_test_cases()[:2])
-    raise FileNotFoundError(f"test case {name_or_path} not found: give a path to a test-case file, or the name of "
-                            f"one in {test_cases_dir()} (e.g. {names}, ...)")
+    text = str(name_or_path)
+    if not text.strip():
+        raise TestCaseError("test_case is empty: give a test-case file name or path")
+    if len(text) > MAX_PATH_CHARS:
+        raise TestCaseError(f"test_case is {len(text)} characters long; a path has at most {MAX_PATH_CHARS}")
+    if "\0" in text:
+        raise TestCaseError(f"test_case {text[:80]!r} contains a NUL character")
+    if roots is None:
+        path = pathlib.Path(text).expanduser()
+        if path.is_file():
+            return path
+        if path.is_dir():
+            raise TestCaseError(f"test case {text} is a directory, not a test-case file")
+        if len(path.parts) == 1:
+            folder = test_cases_dir()
+            for candidate in (folder / path.name, folder / f"{path.name}.txt"):
+                if candidate.is_file():
+                    return candidate
+        raise FileNotFoundError(f"test case {text} not found: give a path to a test-case file, or the name "
+                                f"of one in {test_cases_dir()} (e.g. {_example_names()}, ...)")
+    resolved_roots = [pathlib.Path(r).resolve() for r in roots]
+    path = pathlib.Path(text)
+    # (candidate, the roots it may resolve into): a relative name stays under the root it is joined
+    # to, so a "..", or a symlink out of that root, refuses it even when it lands in another root.
+    candidates = ([(path, resolved_roots)] if path.is_absolute() else
+                  [(c, [root]) for root in resolved_roots for c in (root / path, root / f"{path}.txt")])
+    inside = []
+    for candidate, allowed in candidates:
+        try:
+            real = candidate.resolve()
+        except (OSError, RuntimeError):  # a symlink loop
+            real = None
+        if real is None or not any(real.is_relative_to(root) for root in allowed):
+            inside = []
+            break
+        inside.append(real)
+    if not inside:
+        raise TestCaseError(f"test case {text} is outside the test-case roots ({_roots_text(resolved_roots)}): "
+                            "name a shipped case (e.g. test-10-obj-00.txt), or add the file's folder to "
+                            "sim_node's test_case_roots parameter")
+    for real in inside:
+        if real.is_dir():
+            raise TestCaseError(f"test case {text} is a directory, not a test-case file")
+        if real.exists():
+            return real  # read_test_case refuses what is not a regular file
+    raise FileNotFoundError(f"test case {text} not found under the test-case roots ({_roots_text(resolved_roots)}); "
+                            f"shipped cases are e.g. {_example_names()}, ...")
 
 
-def parse_test_case(path: str | pathlib.Path, frame_fit: dict[str, np.ndarray] | None = None) -> list[PlacedObject]:
-    """Every object of a test-case file (parked ones too), in file order, named ``object_<line>``;
-    ``path`` as ``resolve_test_case`` takes it."""
-    path = resolve_test_case(path)
-    frame_fit = frame_fit if frame_fit is not None else load_frame_fit()
+def _roots_text(roots: Sequence[pathlib.Path]) -> str:
+    return ", ".join(str(r) for r in roots) or "none"
+
+
+def _example_names() -> str:
+    return ", ".join(p.name for p in upstream_test_cases()[:2])
+
+
+def read_test_case_text(path: pathlib.Path, max_bytes: int) -> str:
+    """The text of a regular file of at most ``max_bytes`` bytes (a FIFO, a device or a huge file
+    would block or stall the reader: refused before reading)."""
+    try:
+        # O_NONBLOCK: opening a FIFO must not wait for a writer; it is refused just below.
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except IsADirectoryError:
+        raise TestCaseError(f"test case {path} is a directory, not a test-case file") from None
+    with os.fdopen(fd, "rb") as handle:
+        info = os.fstat(handle.fileno())
+        if stat.S_ISDIR(info.st_mode):
+            raise TestCaseError(f"test case {path} is a directory, not a test-case file")
+        if not stat.S_ISREG(info.st_mode):
+            raise TestCaseError(f"test case {path} is not a regular file")
+        if info.st_size > max_bytes:
+            raise TestCaseError(f"test case {path} has {info.st_size} bytes; at most {max_bytes} are read "
+                                f"({MAX_LINE_BYTES} a line for the allowed number of objects)")
+        raw = handle.read(max_bytes + 1)
+    if len(raw) > max_bytes:
+        raise TestCaseError(f"test case {path} has more than {max_bytes} bytes")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise TestCaseError(f"test case {path} is not a text file (byte {error.start} is not UTF-8)") from None
+
+
+# The nine numbers of a line, as messages name them (B is both a colour and an angle upstream).
+_FIELD_NAMES = ("colour R", "colour G", "colour B", "position X", "position Y", "position Z",
+                "angle A", "angle B", "angle C")
+
+
+def read_test_case(path: pathlib.Path, frame_fit: dict[str, np.ndarray], max_objects: int | None = None,
+                   shown_as: str | None = None) -> list[PlacedObject]:
+    """Every object of the test-case file at ``path`` (parked ones too), in file order, named
+    ``object_<line index>``; the whole file is checked first, and any fault refuses it all.
+
+    Checked: at most ``max_objects`` object lines (and ``MAX_LINE_BYTES`` each), ten fields a line,
+    a mesh of the block set, finite numbers, colours in 0..1, coordinates within ``MAX_COORDINATE_M``,
+    angles within ``MAX_ANGLE_RAD``, and at least one object. Raises TestCaseError naming the line
+    and field. ``shown_as``: the name the caller used, for the messages (default the path).
+    """
+    where = shown_as or str(path)
+    max_bytes = MAX_LINE_BYTES * (max_objects + 16) if max_objects is not None else 1 << 24
+    lines = [(number + 1, line) for number, line in enumerate(read_test_case_text(path, max_bytes).splitlines())
+             if line.strip()]
+    if not lines:
+        raise TestCaseError(f"test case {where} holds no objects (the file is empty): each line must be "
+                            "'MESH R G B X Y Z A B C'")
+    if max_objects is not None and len(lines) > max_objects:
+        raise TestCaseError(f"test case {where} has {len(lines)} object lines; at most max_objects = {max_objects} "
+                            "are taken (a sim_node parameter)")
     objects = []
-    for number, line in enumerate(path.read_text().splitlines()):
+    for number, line in lines:
         fields = line.split()
-        if not fields:
-            continue
         if len(fields) != 10:
-            raise ValueError(f"{path}:{number + 1}: expected 'MESH R G B X Y Z A B C', got {len(fields)} fields")
+            raise TestCaseError(f"test case {where}, line {number}: expected 10 fields 'MESH R G B X Y Z A B C', "
+                                f"got {len(fields)}")
         mesh = fields[0]
-        if mesh not in frame_fit:
-            raise ValueError(f"{path}:{number + 1}: mesh {mesh} has no frame fit in {FRAME_FIT_FILE}")
-        r, g, b, x, y, z, ea, eb, ec = (float(v) for v in fields[1:])
+        if mesh not in MESH_NAMES or mesh not in frame_fit:
+            raise TestCaseError(f"test case {where}, line {number}: mesh {mesh[:40]!r} is not a block of the set "
+                                f"({', '.join(m for m in MESH_NAMES if m in frame_fit)})")
+        values = []
+        for name, text in zip(_FIELD_NAMES, fields[1:]):
+            try:
+                value = float(text)
+            except ValueError:
+                raise TestCaseError(f"test case {where}, line {number}: {name} = {text[:40]!r} is not "
+                                    "a number") from None
+            if not math.isfinite(value):
+                raise TestCaseError(f"test case {where}, line {number}: {name} = {text[:40]} is not "
+                                    "a finite number")
+            values.append(value)
+        r, g, b, x, y, z, ea, eb, ec = values
+        for name, value in zip("RGB", (r, g, b)):
+            if not 0.0 <= value <= 1.0:
+                raise TestCaseError(f"test case {where}, line {number}: colour {name} = {value:g} is outside 0..1")
+        for name, value in zip("XYZ", (x, y, z)):
+            if abs(value) > MAX_COORDINATE_M:
+                raise TestCaseError(f"test case {where}, line {number}: position {name} = {value:g} m is beyond "
+                                    f"{MAX_COORDINATE_M:g} m (metres in base_link)")
+        for name, value in zip("ABC", (ea, eb, ec)):
+            if abs(value) > MAX_ANGLE_RAD:
+                raise TestCaseError(f"test case {where}, line {number}: angle {name} = {value:g} is outside "
+                                    f"+-2 pi (radians)")
         rotation = rot_x(ea) @ rot_y(eb) @ rot_z(ec) @ frame_fit[mesh]
-        objects.append(PlacedObject(f"object_{number}", mesh, (r, g, b), (x, y, z), rotation))
+        objects.append(PlacedObject(f"object_{number - 1}", mesh, (r, g, b), (x, y, z), rotation))
     return objects
+
+
+def parse_test_case(path: str | pathlib.Path, frame_fit: dict[str, np.ndarray] | None = None,
+                    max_objects: int | None = None) -> list[PlacedObject]:
+    """Every object of a test-case file (parked ones too), in file order, named ``object_<line>``;
+    ``path`` as ``resolve_test_case`` takes it (no roots: an in-process caller), checked as
+    ``read_test_case`` checks it."""
+    resolved = resolve_test_case(path)
+    frame_fit = frame_fit if frame_fit is not None else load_frame_fit()
+    return read_test_case(resolved, frame_fit, max_objects, shown_as=str(path))
 
 
 def shifted_arrangement(placed: list[PlacedObject], seed: int, max_shift_m: float = 0.003,
