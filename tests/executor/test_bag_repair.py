@@ -27,8 +27,10 @@ COLOR = "/camera/camera/color/image_raw"
 DEPTH = "/camera/camera/aligned_depth_to_color/image_raw"
 HEIGHTMAP = "/vpg/heightmap"
 # "About a second": what a kill may cost, in the sim's own clock (which never runs faster than
-# the wall clock, so the recorder's wall-clock flush bound holds in it too).
-MAX_LOSS_S = 1.0
+# the wall clock, so the recorder's wall-clock flush bound holds in it too). Measured 0.02-0.4 s,
+# 0.64 s at load 12-15; the bound leaves room for a loaded CI machine and still catches a
+# recorder that keeps seconds in memory (64 MiB chunks: 3.8 s).
+MAX_LOSS_S = 1.5
 
 
 def run_vpg(*args, timeout_s=120.0):

@@ -60,17 +60,20 @@ def inprocess_backend(weights: pathlib.Path, method: str):
 
 @contextlib.contextmanager
 def graph_backend(weights: pathlib.Path, method: str, attach: bool = False, record: str | None = None,
-                  log_stream=None, wait_s: float = 120.0):
+                  log_stream=None, wait_s: float = 120.0, test_case_dir: pathlib.Path | None = None):
     """(cell, agent) over a node graph: started here with the policy set up to test ``weights``, or
-    (``attach``) one already running."""
+    (``attach``) one already running. ``test_case_dir``: a folder of test cases besides the shipped
+    ones that /sim/reset may open (sim_node opens files under its test_case_roots only)."""
     from vpg_bringup.graph.backend import GraphAgent, GraphCell
     from vpg_bringup.graph.client import GraphClient
     from vpg_bringup.graph.process import launched_graph
     from vpg_bringup.policy_settings import launch_parameters
     with contextlib.ExitStack() as stack:
         if not attach:
-            stack.enter_context(launched_graph("sim", params=launch_parameters(weights, method), record=record,
-                                               log_stream=log_stream))
+            params = launch_parameters(weights, method)
+            if test_case_dir is not None:
+                params.append(f"sim_node:test_case_roots={json.dumps([str(test_case_dir.resolve())])}")
+            stack.enter_context(launched_graph("sim", params=params, record=record, log_stream=log_stream))
         client = GraphClient()
         stack.callback(client.close)
         client.wait_for_graph(timeout_s=wait_s)
@@ -91,7 +94,8 @@ def main(argv: list[str] | None = None) -> int:
     log_stream = open(args.graph_log, "w") if args.graph_log else None
     try:
         backend = (inprocess_backend(weights, args.method) if args.inprocess else
-                   graph_backend(weights, args.method, args.attach, args.record, log_stream))
+                   graph_backend(weights, args.method, args.attach, args.record, log_stream,
+                                 test_case_dir=args.test_cases))
         with backend as (cell, agent):
             records = evaluation.evaluate(cell, agent, scenarios, args.runs, args.seed, args.max_no_change)
     except (FileNotFoundError, ValueError, CheckpointError) as error:

@@ -27,9 +27,9 @@ def format_report(src: pathlib.Path, report) -> str:
         state = "the input was complete (it had its footer)"
     elif report.unreadable_tail_bytes:
         state = (f"the input was cut: its last {report.unreadable_tail_bytes} bytes hold no whole record and "
-                 f"were left out ({report.stop_reason})")
+                 f"were left out: {report.stop_reason}")
     else:
-        state = f"the input ends without a footer ({report.stop_reason})"
+        state = f"the input ends without a footer: {report.stop_reason}"
     lines = [f"repaired {src} -> {report.path}: {report.messages} messages", f"  {state}"]
     for topic in sorted(report.topics):
         lines.append(f"  {topic}  {report.topics[topic]}")

@@ -474,7 +474,7 @@ def repair(src: str | os.PathLike, dst: str | os.PathLike, overwrite: bool = Fal
                     # The reader yields a chunk's records only once the whole chunk is read.
                     good_offset = stream.tell()
             except (EndOfFile, struct.error):
-                stop_reason = "the file ends inside a record (cut while it was written)"
+                stop_reason = "the file ends inside a record, cut while it was written"
             except Exception as error:  # a damaged tail: everything before it is copied
                 stop_reason = f"a damaged record ({type(error).__name__}: {error})"
             if stop_reason is not None:

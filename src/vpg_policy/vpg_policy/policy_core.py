@@ -53,6 +53,10 @@ class Decision:
     inference_ms: float
 
 
+# Decision heightmaps kept for the transitions that come back after their primitive.
+DECISIONS_KEPT = 8
+
+
 class PolicyCore:
     def __init__(self, config: PolicyConfig, heightmap_size_px: int = 224, buffer_size: int = 16,
                  weights_path: str = "", checkpoint_dir: str = "", resume: bool = False):
@@ -66,6 +70,10 @@ class PolicyCore:
         self.trainer = Trainer(config, heightmap_size_px=heightmap_size_px)
         self.lock = threading.Lock()
         self.heightmaps: "collections.OrderedDict[int, StoredHeightmap]" = collections.OrderedDict()
+        # The heightmaps of the last few decisions, kept past the ring above: a primitive takes
+        # seconds, so by the time its Transition (whose before stamp is the decision's heightmap)
+        # comes back, a camera at 10 Hz has pushed that heightmap out of a 16-frame ring.
+        self.decided: "collections.OrderedDict[int, StoredHeightmap]" = collections.OrderedDict()
         self.buffer_size = max(2, buffer_size)
         self.weights_path = weights_path
         self.checkpoint_dir = pathlib.Path(checkpoint_dir) if checkpoint_dir else None
@@ -135,6 +143,11 @@ class PolicyCore:
             choice = select_action(q_maps, heightmap.height, heightmap.workspace, heightmap.resolution_m,
                                    allowed, epsilon, self.rng, mask, primitive_masks, self.jaw,
                                    color_hm=heightmap.color)
+        with self.lock:
+            self.decided.pop(heightmap.stamp_ns, None)
+            self.decided[heightmap.stamp_ns] = heightmap
+            while len(self.decided) > DECISIONS_KEPT:
+                self.decided.popitem(last=False)
         return Decision(choice, q_maps, heightmap, inference_ms)
 
     def transition_from_stamps(self, before_ns: int, after_ns: int, primitive: int, row: int, col: int,
@@ -142,12 +155,13 @@ class PolicyCore:
                                change_detected: bool) -> Transition:
         """Rebuild a training sample from buffered heightmaps; raises KeyError naming a missing stamp."""
         with self.lock:
-            before = self.heightmaps.get(int(before_ns))
-            after = self.heightmaps.get(int(after_ns))
+            before = self.heightmaps.get(int(before_ns)) or self.decided.get(int(before_ns))
+            after = self.heightmaps.get(int(after_ns)) or self.decided.get(int(after_ns))
         for name, stamp, found in (("before", before_ns, before), ("after", after_ns, after)):
             if found is None:
                 raise KeyError(f"no buffered heightmap with the {name} stamp {stamp} ns (buffer holds the last "
-                               f"{self.buffer_size}); the transition is dropped")
+                               f"{self.buffer_size} and those of the last {DECISIONS_KEPT} decisions); the "
+                               "transition is dropped")
         transition = Transition(before.color, before.height, int(primitive), int(row), int(col), int(rotation),
                                 float(reward), bool(grasp_success), bool(change_detected), after.color, after.height)
         transition.validate(self.config.num_rotations)
