@@ -361,7 +361,7 @@ def test_sigint_in_the_middle_of_a_goal_stops_the_arm_and_exits_cleanly_within_t
         pytest.fail(f"executor_node still running {grace_s} s after SIGINT in the middle of a goal")
     output = executor.stdout.read()
     assert code == 0, output
-    assert "Traceback" not in output, output
+    assert "Traceback" not in output and "never retrieved" not in output, output
     assert is_complete(bag_path), "the bag was not closed"
     # The goal was answered before the node went, and the arm was braked to rest where it was.
     result = wait_for_future(rclpy_node, result_future, 10.0)

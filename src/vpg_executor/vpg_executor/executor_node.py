@@ -11,6 +11,7 @@ import datetime
 import pathlib
 import signal
 import threading
+import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -141,6 +142,17 @@ class ExecutorNode(Node):
             rclpy.logging.get_logger("vpg_executor.recorder").info(f"bag closed: {dict(stats.written)} written, {stats.total_dropped} dropped")
 
 
+def drain(executor, timeout_s: float = 1.0) -> None:
+    """Wait until the callbacks ``executor`` already handed to its threads have run: shutdown
+    destroys the guard condition they trigger when done, and the node's entities go next.
+    rclpy 7.1 has no public call for it (Executor.shutdown skips its wait); without
+    ``_futures`` this waits for nothing."""
+    deadline = time.monotonic() + timeout_s
+    for task in list(getattr(executor, "_futures", [])):
+        while not task.done() and time.monotonic() < deadline:
+            time.sleep(0.005)
+
+
 def main(args=None):
     # rclpy's own handlers would shut the context down at once, so that a running goal could no
     # longer command the arm to stop; here a signal only asks the spin loop below to end.
@@ -165,6 +177,7 @@ def main(args=None):
         if node is not None:
             node.runner.stopping.set()
             if executor is not None:
+                drain(executor)
                 executor.shutdown(timeout_sec=1.0)
             node.shutdown()
             node.destroy_node()

@@ -242,6 +242,9 @@ def execute_step(arm: Arm, cell: CellConfig, config: ExecutorConfig, request: Pr
     try:
         outcome = run_primitive(arm, request, x, y, top)
     except Cancelled as error:
+        if recovery_should_stop is not None and recovery_should_stop():
+            return StepResult(False, f"{name} {error}, not sent home", request, before, cancelled=True,
+                              recovered=False)
         recovered = recover(arm.with_stop(recovery_should_stop), cell, config, settle=True)
         return StepResult(False, f"{name} {error}, " + ("then sent home" if recovered else "not home (see the log)"),
                           request, before, cancelled=True, recovered=recovered)
