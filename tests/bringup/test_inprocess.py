@@ -117,7 +117,8 @@ def _grasp_highest(cell):
     cell.reset(3, "", 7)
     hm = cell.observe()
     row, col = np.unravel_index(int(np.argmax(hm.height)), hm.height.shape)
-    step = cell.step(CellAction(GRASP, int(row), int(col), 4, math.pi / 4))
+    step = cell.step(CellAction(GRASP, int(row), int(col), 2, math.pi / 4))
+    assert step.ok, step.message
     poses = np.array([[*s.position, *s.quaternion_xyzw] for s in cell.sim.object_states()])
     return step.grasp_success, step.gripper_width_m, step.after.stamp_ns, poses, step.after.height
 

@@ -7,6 +7,7 @@ Transition; plus the autonomous loop. ``stopping`` (set when the node shuts down
 and motion at once. Not a Node: it is handed the node's entities so the node file stays thin."""
 from __future__ import annotations
 
+import collections
 import dataclasses
 import threading
 import time
@@ -25,6 +26,11 @@ from .motion import Arm, Cancelled
 from .step import InvalidRequest, PrimitiveRequest, StepResult, execute_step, validate_request
 
 SHUTTING_DOWN = "executor_node is shutting down"
+
+
+# Heightmaps kept by stamp (3.2 s of a 10 Hz camera): the one an action was chosen on is among
+# them when its goal arrives, a few hundred milliseconds after the decision.
+RECENT_HEIGHTMAPS = 32
 
 
 @dataclasses.dataclass
@@ -77,6 +83,7 @@ class StepRunner:
         self.busy = threading.Lock()
         self._heightmap_cv = threading.Condition()
         self._heightmap = None
+        self._recent: "collections.OrderedDict[int, object]" = collections.OrderedDict()
         self.stopping = threading.Event()
         self.log = node.get_logger()
         # For /diagnostics: steps run, steps that failed, the last outcome's message.
@@ -85,7 +92,18 @@ class StepRunner:
     def heightmap_callback(self, msg) -> None:
         with self._heightmap_cv:
             self._heightmap = msg
+            self._recent[stamp_to_ns(msg.header.stamp)] = msg
+            while len(self._recent) > RECENT_HEIGHTMAPS:
+                self._recent.popitem(last=False)
             self._heightmap_cv.notify_all()
+
+    def heightmap_before(self, action: Action):
+        """The heightmap ``action`` was chosen on when it is still here (so the step is scored, and
+        learnt from, on what the policy saw), else the latest one (waiting for one if none came yet)."""
+        chosen_on = stamp_to_ns(action.heightmap_stamp)
+        with self._heightmap_cv:
+            found = self._recent.get(chosen_on) if chosen_on > 0 else None
+        return found if found is not None else self.wait_heightmap(-1, self.heightmap_timeout_s)
 
     def wait_heightmap(self, newer_than_ns: int, timeout_s: float):
         """The latest heightmap with a source stamp > ``newer_than_ns``, or None after ``timeout_s``
@@ -131,7 +149,7 @@ class StepRunner:
         except InvalidRequest as error:
             self.log.warning(f"refused /vpg/execute goal: {error}")
             return GoalOutcome(False, f"refused: {error}")
-        before_msg = self.wait_heightmap(-1, self.heightmap_timeout_s)
+        before_msg = self.heightmap_before(action)
         if before_msg is None:
             if self.stopping.is_set():
                 return GoalOutcome(False, f"{SHUTTING_DOWN}; nothing was done", cancelled=True)

@@ -23,6 +23,11 @@ from vpg_perception.task import Primitive
 from vpg_bringup.episode import EpisodeStep
 
 
+def _primitive(action):
+    """The action's primitive; a value that is none (a fuzzed goal, which the executor refuses) stays a number."""
+    return Primitive(action.primitive) if action.primitive in tuple(Primitive) else int(action.primitive)
+
+
 class GraphUnavailable(RuntimeError):
     """A service or action of the graph did not answer in time."""
 
@@ -132,7 +137,7 @@ class GraphClient:
             time.sleep(0.005)
         handle = send.result()
         if not handle.accepted:
-            return EpisodeStep(Primitive.parse(action.primitive), False, False, 0.0, ok=False, message="goal rejected")
+            return EpisodeStep(_primitive(action), False, False, 0.0, ok=False, message="goal rejected")
         result_future = handle.get_result_async()
         while not result_future.done():
             if time.monotonic() > deadline:
@@ -142,7 +147,7 @@ class GraphClient:
         result = result_future.result().result
         with self._lock:
             objects_left = self.objects_left
-        return EpisodeStep(primitive=Primitive.parse(action.primitive), grasp_success=result.grasp_success,
+        return EpisodeStep(primitive=_primitive(action), grasp_success=result.grasp_success,
                            change_detected=result.change_detected, reward=result.reward,
                            objects_left=objects_left, ok=result.success, message=result.message,
                            gripper_width_m=result.gripper_width)
