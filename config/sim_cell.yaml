@@ -69,6 +69,9 @@ sim_node:
     # Not set here, so that a plain `-p NAME:=VALUE` (a "/**" value, which a value in this section
     # would beat) still chooses them: default_num_objects (10: the start-up scene and /sim/reset with
     # num_objects 0), seed (0, of the start-up drop), test_case ("", or a test-case file to start with),
+    # max_objects (60: most objects of a random drop or object lines of a test-case file),
+    # reset_timeout_s (30: every /sim/reset answers within it, wall seconds), test_case_roots (unset:
+    # folders besides the shipped test cases whose files /sim/reset may open),
     # calibration_target (false: true draws the "/**" calibration_* checkerboard on the tool) and
     # true_camera_pose (unset: the camera renders from camera_pose; set, from there, while perception
     # keeps camera_pose: how `vpg calibrate` is tested).

@@ -16,17 +16,18 @@ def test_random_requests_leave_every_node_answering(tmp_path):
     from vpg_bringup.graph.client import GraphClient
     from vpg_bringup.graph.process import launched_graph
     with open(tmp_path / "graph.log", "w") as log:
-        with launched_graph("sim", params=[f"executor_node:record_dir={tmp_path}"], record="fuzz", log_stream=log):
+        params = ["executor_node:record=true", "executor_node:record_name=fuzz", f"executor_node:record_dir={tmp_path}"]
+        with launched_graph("sim", params=params, log_stream=log):
             client = GraphClient()
             try:
                 client.wait_for_graph(timeout_s=180)
-                report = fuzz.fuzz(client, requests=12, seed=3, progress=None)
+                report = fuzz.fuzz(client, requests=40, seed=3, progress=None)
                 after = fuzz.normal_step(client)
             finally:
                 client.close()
     for name, tally in report.items():
         assert tally["unanswered"] == 0, (name, tally)
-        assert tally["answered"] == 12
+        assert tally["answered"] == 40
     assert sum(t["refused"] for t in report.values()) > 0  # the fuzz did send bad requests
     assert after["objects"] == 4 and after["ok"], after
     limits = fuzz.trajectories_within_limits(tmp_path / "fuzz.mcap")

@@ -201,12 +201,12 @@ class ControlMsgsBackend(RosTopicBackend):
         if not ok:
             raise RuntimeError(why)
         from control_msgs.action import FollowJointTrajectory, ParallelGripperCommand
-        from rclpy.action import ActionClient
+        from .ros_action_client import LockedActionClient
 
         super().__init__(node, config, callback_group)
         self._follow_type, self._gripper_type = FollowJointTrajectory, ParallelGripperCommand
-        self._follow = ActionClient(node, FollowJointTrajectory, trajectory_action, callback_group=callback_group)
-        self._gripper = ActionClient(node, ParallelGripperCommand, gripper_action, callback_group=callback_group)
+        self._follow = LockedActionClient(node, FollowJointTrajectory, trajectory_action, callback_group=callback_group)
+        self._gripper = LockedActionClient(node, ParallelGripperCommand, gripper_action, callback_group=callback_group)
 
     def _wait(self, future, timeout_s: float, should_stop: Callable[[], bool]):
         deadline = time.monotonic() + timeout_s

@@ -9,7 +9,6 @@ import threading
 import time
 
 import rclpy
-from rclpy.action import ActionClient
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
@@ -18,6 +17,7 @@ from vpg_interfaces.action import ExecutePrimitive
 from vpg_interfaces.msg import SceneState
 from vpg_interfaces.srv import ResetScene, SelectAction
 
+from vpg_executor.ros_action_client import LockedActionClient
 from vpg_perception.task import Primitive
 
 from vpg_bringup.episode import EpisodeStep
@@ -44,7 +44,7 @@ class GraphClient:
         self.reset_client = self.node.create_client(ResetScene, "/sim/reset", callback_group=group)
         self.select_client = self.node.create_client(SelectAction, "/vpg/select_action", callback_group=group)
         self.weights_client = self.node.create_client(Trigger, "/vpg/reset_weights", callback_group=group)
-        self.execute_client = ActionClient(self.node, ExecutePrimitive, "/vpg/execute", callback_group=group)
+        self.execute_client = LockedActionClient(self.node, ExecutePrimitive, "/vpg/execute", callback_group=group)
         self.objects_left: int | None = None
         self.latest_scene_ns = 0
         self._lock = threading.Lock()
