@@ -107,3 +107,14 @@ def wait_for_future(node, future, timeout_s=20.0):
     if not spin_until(node, future.done, timeout_s):
         raise TimeoutError(f"no answer within {timeout_s} s")
     return future.result()
+
+
+def node_parameters(rclpy_node, node_name, names):
+    """The values of ``names`` as ``node_name`` holds them (its parameter services, over DDS)."""
+    from rclpy.parameter import parameter_value_to_python
+    from rclpy.parameter_client import AsyncParameterClient
+
+    client = AsyncParameterClient(rclpy_node, node_name)
+    assert client.wait_for_services(timeout_sec=60.0), f"{node_name} offers no parameter services"
+    answer = wait_for_future(rclpy_node, client.get_parameters(list(names)), timeout_s=20.0)
+    return {name: parameter_value_to_python(value) for name, value in zip(names, answer.values)}

@@ -13,7 +13,7 @@ import signal
 import numpy as np
 import pytest
 
-from conftest import CONFIG, spin_until, wait_for_future
+from conftest import CONFIG, node_parameters, spin_until, wait_for_future
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -147,16 +147,6 @@ def test_each_cell_file_gives_every_executor_setting(cell_file):
     config = ExecutorConfig.from_parameters(params)
     assert (config.gripper_open_width_m, config.grasp_depth_m) == \
         ((0.08, 0.03) if cell_file == "sim_cell.yaml" else (0.1, 0.04))
-
-
-def node_parameters(rclpy_node, node_name, names):
-    from rclpy.parameter import parameter_value_to_python
-    from rclpy.parameter_client import AsyncParameterClient
-
-    client = AsyncParameterClient(rclpy_node, node_name)
-    assert client.wait_for_services(timeout_sec=60.0), f"{node_name} offers no parameter services"
-    answer = wait_for_future(rclpy_node, client.get_parameters(list(names)), timeout_s=20.0)
-    return {name: parameter_value_to_python(value) for name, value in zip(names, answer.values)}
 
 
 def test_on_the_real_cell_the_geometry_and_jaw_are_the_real_ones(node_processes, rclpy_node, tmp_path):

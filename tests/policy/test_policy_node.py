@@ -15,7 +15,7 @@ from std_srvs.srv import Trigger  # noqa: E402
 from vpg_interfaces.msg import Heightmap, Transition as TransitionMsg  # noqa: E402
 from vpg_interfaces.srv import SelectAction  # noqa: E402
 
-from conftest import spin_until, wait_for_future  # noqa: E402
+from conftest import node_parameters, spin_until, wait_for_future  # noqa: E402
 from vpg_policy.synthetic import block_scene  # noqa: E402
 from vpg_perception.cell_config import load_cell_config  # noqa: E402
 from vpg_perception.ros_conversions import heightmap_to_msg  # noqa: E402
@@ -131,16 +131,6 @@ def test_training_from_transition_stamps_and_reset(node_processes, rclpy_node, t
     answer = wait_for_future(rclpy_node, reset.call_async(Trigger.Request()), timeout_s=30.0)
     assert answer.success and "initial" in answer.message
     assert proc.poll() is None
-
-
-def node_parameters(rclpy_node, node_name, names):
-    from rclpy.parameter import parameter_value_to_python
-    from rclpy.parameter_client import AsyncParameterClient
-
-    client = AsyncParameterClient(rclpy_node, node_name)
-    assert client.wait_for_services(timeout_sec=60.0), f"{node_name} offers no parameter services"
-    answer = wait_for_future(rclpy_node, client.get_parameters(list(names)), timeout_s=20.0)
-    return {name: parameter_value_to_python(value) for name, value in zip(names, answer.values)}
 
 
 def test_on_the_real_cell_the_jaw_is_the_real_executors(node_processes, rclpy_node, tmp_path):
