@@ -17,6 +17,7 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
   <!-- launch/vpg_graph.launch.py (for `ros2 launch`; `vpg launch` does not need them) -->
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>

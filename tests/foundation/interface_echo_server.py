@@ -44,16 +44,11 @@ class InterfaceEchoServer(Node):
         return response
 
     def execute_callback(self, goal_handle):
-        # Feedback is volatile: wait (bounded) until the client's feedback reader is discovered,
-        # so the test's phases cannot all be lost to discovery timing.
-        deadline = time.monotonic() + 10.0
-        while self.count_subscribers("/vpg/execute/_action/feedback") == 0 and time.monotonic() < deadline:
-            time.sleep(0.01)
         for phase in ("approach", "descend", "close", "lift"):
             feedback = ExecutePrimitive.Feedback()
             feedback.phase = phase
             goal_handle.publish_feedback(feedback)
-            time.sleep(0.05)  # paces the source: a phase of a real primitive takes time, feedback is not a burst
+            time.sleep(0.05)  # a phase of a real primitive takes time; feedback is not a burst
         goal_handle.succeed()
         result = ExecutePrimitive.Result()
         result.success = True
