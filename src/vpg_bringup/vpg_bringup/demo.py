@@ -36,9 +36,10 @@ def main(argv: list[str] | None = None) -> int:
     from vpg_bringup.graph.client import GraphUnavailable
     from vpg_bringup.policy_settings import default_weights
     from vpg_perception.cell_config import find_config_dir
+    from vpg_sim_bridge.test_cases import test_cases_dir
 
     record = args.record or f"demo-{datetime.datetime.now():%Y%m%d-%H%M%S}"
-    cases = sorted(evaluation.test_case_dir().glob("*.txt"))[: args.cases]
+    cases = sorted(test_cases_dir().glob("*.txt"))[: args.cases]
     scenarios = [evaluation.Scenario(p.stem, 0, str(p)) for p in cases]
     if args.random:
         scenarios.append(evaluation.Scenario(f"random-{args.random}", args.random, ""))

@@ -25,12 +25,6 @@ class Scenario(NamedTuple):
     test_case: str
 
 
-def test_case_dir() -> pathlib.Path:
-    """The 11 upstream test cases shipped with vpg_sim_bridge ($VPG_OBJECTS_DIR overrides)."""
-    from vpg_sim_bridge.test_cases import test_cases_dir
-    return test_cases_dir()
-
-
 def scenarios(random_objects: int | None, test_cases: pathlib.Path | None, max_cases: int | None = None,
               default_random: int = 30) -> list[Scenario]:
     """Random scenes and/or test-case files; with neither given, random-30 and the shipped test cases."""
@@ -40,7 +34,8 @@ def scenarios(random_objects: int | None, test_cases: pathlib.Path | None, max_c
         n = random_objects if random_objects is not None else default_random
         out.append(Scenario(f"random-{n}", n, ""))
     if test_cases is not None or use_defaults:
-        folder = pathlib.Path(test_cases or test_case_dir())
+        from vpg_sim_bridge.test_cases import test_cases_dir
+        folder = pathlib.Path(test_cases or test_cases_dir())
         files = sorted(folder.glob("*.txt"))
         if not files:
             raise FileNotFoundError(f"no test-case .txt files in {folder}")

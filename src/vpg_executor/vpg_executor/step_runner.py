@@ -82,7 +82,6 @@ class StepRunner:
         self.heightmap_timeout_s = heightmap_timeout_s
         self.busy = threading.Lock()
         self._heightmap_cv = threading.Condition()
-        self._heightmap = None
         self._recent: "collections.OrderedDict[int, object]" = collections.OrderedDict()
         self.stopping = threading.Event()
         self.log = node.get_logger()
@@ -91,8 +90,9 @@ class StepRunner:
 
     def heightmap_callback(self, msg) -> None:
         with self._heightmap_cv:
-            self._heightmap = msg
-            self._recent[stamp_to_ns(msg.header.stamp)] = msg
+            stamp = stamp_to_ns(msg.header.stamp)
+            self._recent.pop(stamp, None)  # the last one received is the latest, whatever its stamp
+            self._recent[stamp] = msg
             while len(self._recent) > RECENT_HEIGHTMAPS:
                 self._recent.popitem(last=False)
             self._heightmap_cv.notify_all()
@@ -110,12 +110,15 @@ class StepRunner:
         or once ``stopping`` is set."""
         deadline = time.monotonic() + timeout_s
         with self._heightmap_cv:
-            while self._heightmap is None or stamp_to_ns(self._heightmap.header.stamp) <= newer_than_ns:
+            while not self._recent or stamp_to_ns(self._latest().header.stamp) <= newer_than_ns:
                 remaining = deadline - time.monotonic()
                 if remaining <= 0 or self.stopping.is_set():
                     return None
                 self._heightmap_cv.wait(timeout=min(remaining, 0.1))
-            return self._heightmap
+            return self._latest()
+
+    def _latest(self):
+        return next(reversed(self._recent.values()))
 
     def stop(self, spin_once, timeout_s: float) -> bool:
         """Stop whatever runs (a goal or an autonomous step: the arm brakes where it is, no

@@ -69,6 +69,9 @@ class PolicyCore:
         self.size = heightmap_size_px
         self.trainer = Trainer(config, heightmap_size_px=heightmap_size_px)
         self.lock = threading.Lock()
+        # Notified on each new heightmap: a Transition can arrive before its "after" heightmap
+        # (two topics, no order between them).
+        self.heightmap_arrived = threading.Condition(self.lock)
         self.heightmaps: "collections.OrderedDict[int, StoredHeightmap]" = collections.OrderedDict()
         # The heightmaps of the last few decisions, kept past the ring above: a primitive takes
         # seconds, so by the time its Transition (whose before stamp is the decision's heightmap)
@@ -108,6 +111,7 @@ class PolicyCore:
             self.heightmaps[stored.stamp_ns] = stored
             while len(self.heightmaps) > self.buffer_size:
                 self.heightmaps.popitem(last=False)
+            self.heightmap_arrived.notify_all()
 
     def latest(self) -> Optional[StoredHeightmap]:
         with self.lock:
@@ -152,11 +156,18 @@ class PolicyCore:
 
     def transition_from_stamps(self, before_ns: int, after_ns: int, primitive: int, row: int, col: int,
                                rotation: int, reward: float, grasp_success: bool,
-                               change_detected: bool) -> Transition:
-        """Rebuild a training sample from buffered heightmaps; raises KeyError naming a missing stamp."""
-        with self.lock:
-            before = self.heightmaps.get(int(before_ns)) or self.decided.get(int(before_ns))
-            after = self.heightmaps.get(int(after_ns)) or self.decided.get(int(after_ns))
+                               change_detected: bool, wait_s: float = 0.0) -> Transition:
+        """Rebuild a training sample from buffered heightmaps, waiting up to ``wait_s`` for one that
+        has not arrived yet; raises KeyError naming a missing stamp."""
+        deadline = time.monotonic() + wait_s
+        with self.heightmap_arrived:
+            while True:
+                before = self.heightmaps.get(int(before_ns)) or self.decided.get(int(before_ns))
+                after = self.heightmaps.get(int(after_ns)) or self.decided.get(int(after_ns))
+                remaining = deadline - time.monotonic()
+                if (before is not None and after is not None) or remaining <= 0:
+                    break
+                self.heightmap_arrived.wait(timeout=min(remaining, 0.1))
         for name, stamp, found in (("before", before_ns, before), ("after", after_ns, after)):
             if found is None:
                 raise KeyError(f"no buffered heightmap with the {name} stamp {stamp} ns (buffer holds the last "

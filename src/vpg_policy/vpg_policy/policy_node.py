@@ -41,6 +41,8 @@ SELECT_IN_HAND = 2
 # Deep enough that a burst of concurrent callers is held until the executor takes it (and that as
 # many answers fit in the reply queue): the requests are a few bytes each.
 SELECT_QUEUE_DEPTH = 256
+# How long a Transition waits for its "after" heightmap, which may arrive after it (wall time, s).
+TRANSITION_WAIT_S = 2.0
 
 
 class PolicyNode(Node):
@@ -140,21 +142,24 @@ class PolicyNode(Node):
         if not self.params["training"]:
             return
         try:
-            transition = self.core.transition_from_stamps(
-                stamp_to_ns(msg.heightmap_before_stamp), stamp_to_ns(msg.heightmap_after_stamp),
-                msg.action.primitive, msg.action.pixel_row, msg.action.pixel_col, msg.action.rotation_index,
-                msg.reward, msg.grasp_success, msg.change_detected)
-            self.train_queue.put_nowait(transition)
-        except (KeyError, ValueError) as error:
-            self.get_logger().warning(f"transition not learned from: {error}")
+            # The sample is rebuilt in the training thread: its "after" heightmap may still be on its way.
+            self.train_queue.put_nowait(msg)
         except queue.Full:
             self.get_logger().warning("training queue full: transition dropped (training slower than acting)")
 
     def training_loop(self):
         while not self.stop.is_set():
             try:
-                transition = self.train_queue.get(timeout=0.2)
+                msg = self.train_queue.get(timeout=0.2)
             except queue.Empty:
+                continue
+            try:
+                transition = self.core.transition_from_stamps(
+                    stamp_to_ns(msg.heightmap_before_stamp), stamp_to_ns(msg.heightmap_after_stamp),
+                    msg.action.primitive, msg.action.pixel_row, msg.action.pixel_col, msg.action.rotation_index,
+                    msg.reward, msg.grasp_success, msg.change_detected, wait_s=TRANSITION_WAIT_S)
+            except (KeyError, ValueError) as error:
+                self.get_logger().warning(f"transition not learned from: {error}")
                 continue
             try:
                 result = self.core.train(transition)
