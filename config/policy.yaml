@@ -37,8 +37,9 @@ policy_node:
     # numbers. Not set here, so that they follow the cell; `vpg evaluate` sets them from a
     # checkpoint (policy_node:jaw_opening_m=...) to test a model with the jaw it was trained with.
     single_object_grasps: true
-    # Raised cells of two colours between the jaws are two objects (0 = heights only).
-    jaw_colour_tolerance: 0.03
+    # Raised cells of two colours between the jaws are two objects (0 = heights only, the default:
+    # real objects are not flat-coloured blocks; 0.03 is the rule tuned on the sim's blocks).
+    jaw_colour_tolerance: 0.0
     # Prioritised replay: transitions kept (about 250 KB each) and the power-law exponent.
     replay_capacity: 4000
     replay_power: 2.0

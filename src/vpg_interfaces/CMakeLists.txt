@@ -15,6 +15,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Transition.msg"
   "msg/ObjectState.msg"
   "msg/SceneState.msg"
+  "msg/ContactState.msg"
+  "msg/PrimitivePhase.msg"
   "srv/SelectAction.srv"
   "srv/ResetScene.srv"
   "action/ExecutePrimitive.action"

@@ -109,10 +109,11 @@ def test_a_cancelled_primitive_goes_home_out_of_the_camera_view(sim):
     phases, polls = [], []
 
     def cancel_in_the_descent():
-        # Polled every 20 ms of simulated time while a motion runs: stop 0.2 s into the descent.
+        # Polled every control period (8 ms of simulated time) while a motion runs: stop 0.2 s
+        # into the descent, below the safe height.
         if phases[-1:] == ["descend"]:
             polls.append(1)
-        return len(polls) > 10
+        return len(polls) > 25
 
     arm = Arm(SimCellBackend(sim, EXECUTOR), CELL, EXECUTOR, on_phase=phases.append,
               should_stop=cancel_in_the_descent)

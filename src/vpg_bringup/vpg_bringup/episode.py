@@ -23,7 +23,9 @@ LOG = logging.getLogger(__name__)
 class EpisodeStep:
     """What one executed action did, as a run counts it. ``ok`` False (with ``message``) when the
     primitive was refused or failed; ``objects_left`` None when the cell cannot tell (a real cell).
-    In-process steps also carry the heightmaps (``before``/``after``) and the executor's ``score``."""
+    In-process steps also carry the heightmaps (``before``/``after``) and the executor's ``score``,
+    and, when the cell records one, ``trace``: the wrench, the simulator's contacts and the
+    executor's phase at every control period (``inprocess.trace.TraceSample``)."""
 
     primitive: Primitive
     grasp_success: bool
@@ -36,6 +38,7 @@ class EpisodeStep:
     before: Any = None
     after: Any = None
     score: Any = None
+    trace: Any = None
 
 
 class Decision(Protocol):

@@ -88,6 +88,23 @@ class ExecutorConfig:
     goal_tolerance_rad: float = 0.02
     goal_time_tolerance_s: float = 2.0
     gripper_timeout_s: float = 2.0
+    # Contact guards on the flange wrench (/force_torque_sensor_broadcaster/wrench), newtons: a grasp
+    # descent stops once the filtered |F| passes contact_force_limit_n (the fingers may touch nothing
+    # before they close), a push once it passes push_force_limit_n (pushes touch on purpose; this
+    # stops pressing into the table or a wedged pile); 0 turns a guard off. The filter is the mean of
+    # force_filter_samples samples. Guarded descents run at guarded_speed_m_s from guard_start_m
+    # above the local top, so that the arm brakes within a millimetre or two.
+    contact_force_limit_n: float = 5.0
+    push_force_limit_n: float = 60.0
+    force_filter_samples: int = 3
+    guarded_speed_m_s: float = 0.05
+    guard_start_m: float = 0.01
+    # A grasp descent stopped on contact closes only with the fingertips at least this far below the
+    # local top (enough of the object between the pads to hold); higher, it lifts off as a failed grasp.
+    min_hold_depth_m: float = 0.015
+    # Refuse a guarded motion when no wrench has arrived (a real cell without force sensing would
+    # otherwise descend blind).
+    require_wrench: bool = True
     # Half size of the heightmap window (metres) whose maximum is the "local top" under the tool.
     local_top_radius_m: float = 0.01
     # The policy's rotations (policy_node's num_rotations, the same on every cell): a goal's
@@ -117,6 +134,12 @@ class ExecutorConfig:
                      "linear_speed_m_s", "linear_acceleration_m_s2", "push_length_m", "gripper_open_width_m"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        for name in ("contact_force_limit_n", "push_force_limit_n", "guard_start_m", "min_hold_depth_m"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.force_filter_samples < 1 or self.guarded_speed_m_s <= 0:
+            raise ValueError(f"force_filter_samples must be >= 1 and guarded_speed_m_s > 0, got "
+                             f"{self.force_filter_samples}, {self.guarded_speed_m_s}")
         if not 0.0 < self.speed_scaling <= 1.0:
             raise ValueError(f"speed_scaling must be in (0, 1], got {self.speed_scaling}")
         if self.num_rotations < 2 or self.num_rotations % 2:

@@ -21,6 +21,7 @@ import numpy as np
 from vpg_perception.cell_config import CellConfig
 
 from .config import ExecutorConfig
+from .force_guard import ForceGuard
 from .kinematics import IKError, UR5Kinematics, top_down_rotation
 from .trajectory import PlannedTrajectory, TrajectoryError, plan_joint_motion, plan_tool_line
 
@@ -39,16 +40,32 @@ class Cancelled(RuntimeError):
     """The caller cancelled the primitive; the arm has been stopped."""
 
 
+class ContactStop(RuntimeError):
+    """A guarded motion stopped on contact: its ForceGuard (``guard``) tripped and the arm was
+    braked to rest. Not a failure: the primitive decides what follows (close, or lift off)."""
+
+    def __init__(self, message: str, guard: ForceGuard):
+        super().__init__(message)
+        self.guard = guard
+
+
 class MotionBackend(Protocol):
     """What a cell offers the Arm. Implementations block until the motion ends."""
 
     def joint_positions(self) -> np.ndarray:
         """Measured joints (6,), rad."""
 
-    def execute(self, trajectory: PlannedTrajectory, should_stop: Callable[[], bool]) -> None:
+    def execute(self, trajectory: PlannedTrajectory, should_stop: Callable[[], bool],
+                guard: ForceGuard | None = None) -> None:
         """Run ``trajectory`` from its first sample to its end, then confirm the goal; raise
         MotionError with the reason on a time-out or failure. When ``should_stop()`` turns true,
-        stop the arm where it is and raise Cancelled."""
+        stop the arm where it is and raise Cancelled. Feed every wrench sample taken during the
+        motion to ``guard.update``; when that returns True, stop the arm and raise ContactStop.
+        A guard with a limit and no wrench at all (``require_wrench``) is a MotionError before
+        anything moves."""
+
+    def wrench(self) -> np.ndarray | None:
+        """Latest flange wrench (fx, fy, fz, tx, ty, tz), N and N m, tool0 axes; None without one."""
 
     def command_gripper(self, width_m: float, should_stop: Callable[[], bool]) -> float:
         """Move the fingers towards ``width_m`` and wait until they stop; returns the width, m."""
@@ -85,6 +102,8 @@ class Arm:
         self.should_stop = should_stop or (lambda: False)
         self.on_trajectory = on_trajectory or (lambda trajectory: None)
         self.history: list[MotionRecord] = []
+        # Largest filtered |F| over every motion since ``reset_force``, N.
+        self.max_force_n = 0.0
 
     def with_stop(self, should_stop: Callable[[], bool] | None) -> "Arm":
         """This arm (same backend, history and feedback) polling ``should_stop`` instead (None:
@@ -135,14 +154,27 @@ class Arm:
             raise Cancelled(f"cancelled before {name}")
         self.on_phase(name)
 
-    def _run(self, trajectory: PlannedTrajectory, tcp_target: np.ndarray | None) -> None:
+    def reset_force(self) -> None:
+        self.max_force_n = 0.0
+
+    def guard(self, limit_n: float | None) -> ForceGuard:
+        """A guard with this arm's filter; ``limit_n`` None or 0: it only watches."""
+        return ForceGuard(limit_n, self.config.force_filter_samples)
+
+    def _run(self, trajectory: PlannedTrajectory, tcp_target: np.ndarray | None,
+             guard: ForceGuard | None = None) -> None:
         # Before sending: a backend polls only once the motion runs, and a stop requested already
         # must not start one.
         if self.should_stop():
             raise Cancelled(f"cancelled before {trajectory.label}")
         self.check_trajectory(trajectory)
         self.on_trajectory(trajectory)
-        self.backend.execute(trajectory, self.should_stop)
+        # Unguarded motions are watched too: every primitive reports its largest force.
+        guard = guard if guard is not None else self.guard(None)
+        try:
+            self.backend.execute(trajectory, self.should_stop, guard=guard)
+        finally:
+            self.max_force_n = max(self.max_force_n, guard.max_force_n)
         self.history.append(MotionRecord(trajectory.label, trajectory, tcp_target))
 
     def tcp_position(self) -> np.ndarray:
@@ -166,15 +198,17 @@ class Arm:
                                        self.config.joint_names, self.config.sample_period_s, label)
         self._run(trajectory, p)
 
-    def move_line(self, position: Sequence[float], label: str, speed_m_s: float | None = None) -> None:
-        """Straight TCP line from here to ``position`` keeping the current tool orientation."""
+    def move_line(self, position: Sequence[float], label: str, speed_m_s: float | None = None,
+                  guard: ForceGuard | None = None) -> None:
+        """Straight TCP line from here to ``position`` keeping the current tool orientation;
+        with ``guard``, stopped on contact (ContactStop)."""
         p = self.check_tcp_target(position)
         q_now = self.backend.joint_positions()
         rotation = self.kinematics.forward(q_now)[:3, :3]
         trajectory = plan_tool_line(self.kinematics, q_now, p, rotation, self.config.limits, self.config.joint_names,
                                     speed_m_s or self.config.linear_speed_m_s, self.config.linear_acceleration_m_s2,
                                     self.config.sample_period_s, label=label)
-        self._run(trajectory, p)
+        self._run(trajectory, p, guard)
 
     def wait_until_still(self, timeout_s: float = 3.0, still_s: float = 0.25, tolerance_rad: float = 1e-4) -> bool:
         """Wait until the measured joints have not moved by more than ``tolerance_rad`` for
@@ -212,5 +246,5 @@ class Arm:
         return self.backend.gripper_width()
 
 
-__all__ = ["Arm", "Cancelled", "IKError", "MotionBackend", "MotionError", "MotionRecord", "SafetyError",
+__all__ = ["Arm", "Cancelled", "ContactStop", "ForceGuard", "IKError", "MotionBackend", "MotionError", "MotionRecord", "SafetyError",
            "TrajectoryError", "top_down_rotation"]

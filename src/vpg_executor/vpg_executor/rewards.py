@@ -52,7 +52,9 @@ class PrimitiveScore:
     """How one executed primitive scored (the library form of vpg_interfaces/Transition).
 
     pixel_row/pixel_col: heightmap cell; angle_rad: action angle in base_link; stamps are
-    seconds (ROS time) of the heightmaps before and after; gripper_width_m is 0 for pushes.
+    seconds (ROS time) of the heightmaps before and after; gripper_width_m is 0 for pushes;
+    max_force_n the largest filtered flange force of the primitive (N), contact_stop whether a
+    guarded motion stopped on contact.
     """
 
     primitive: Primitive
@@ -67,16 +69,19 @@ class PrimitiveScore:
     gripper_width_m: float
     heightmap_before_stamp_s: float
     heightmap_after_stamp_s: float
+    max_force_n: float = 0.0
+    contact_stop: bool = False
 
 
 def score_primitive(primitive: Primitive, pixel_row: int, pixel_col: int, rotation_index: int, angle_rad: float,
                     grasp_success: bool, gripper_width_m: float, before_m: np.ndarray, after_m: np.ndarray,
                     before_stamp_s: float, after_stamp_s: float,
-                    thresholds: ChangeThresholds = ChangeThresholds()) -> PrimitiveScore:
+                    thresholds: ChangeThresholds = ChangeThresholds(), max_force_n: float = 0.0,
+                    contact_stop: bool = False) -> PrimitiveScore:
     """Score one primitive from its grasp outcome and the heightmaps around it."""
     primitive = Primitive.parse(primitive)
     changed, cells = change_detected(before_m, after_m, grasp_success, thresholds)
     return PrimitiveScore(primitive, int(pixel_row), int(pixel_col), int(rotation_index), float(angle_rad),
                           reward(primitive, grasp_success, changed), bool(grasp_success), changed, cells,
                           float(gripper_width_m) if primitive == Primitive.GRASP else 0.0, float(before_stamp_s),
-                          float(after_stamp_s))
+                          float(after_stamp_s), float(max_force_n), bool(contact_stop))

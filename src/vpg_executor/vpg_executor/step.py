@@ -68,6 +68,8 @@ class StepResult:
     score: Optional[rewards.PrimitiveScore] = None
     cancelled: bool = False
     recovered: bool = True
+    # A failed primitive has no score; its largest force is still worth reporting.
+    failed_max_force_n: float = 0.0
 
     @property
     def grasp_success(self) -> bool:
@@ -84,6 +86,15 @@ class StepResult:
     @property
     def gripper_width_m(self) -> float:
         return float(self.score.gripper_width_m) if self.score else 0.0
+
+    @property
+    def max_force_n(self) -> float:
+        """Largest filtered flange force of the primitive, N (also when it failed)."""
+        return float(self.score.max_force_n) if self.score else self.failed_max_force_n
+
+    @property
+    def contact_stop(self) -> bool:
+        return bool(self.score and self.score.contact_stop)
 
 
 class InvalidRequest(ValueError):
@@ -182,10 +193,25 @@ def target_of(request: PrimitiveRequest, height_m: np.ndarray, cell: CellConfig,
     return float(x), float(y), float(top)
 
 
-def run_primitive(arm: Arm, request: PrimitiveRequest, x: float, y: float, top: float) -> primitives.PrimitiveOutcome:
+# Beyond the open jaws' half opening, what the fingers' pads (12 mm) and a margin cover.
+FINGER_REACH_M = 0.02
+
+
+def clear_top(request: PrimitiveRequest, height_m: np.ndarray, cell: CellConfig, config: ExecutorConfig) -> float:
+    """The highest point (base_link z) under the tool's footprint: the open jaws and their fingers
+    for a grasp (a square of half side opening/2 + FINGER_REACH_M, whatever the yaw), the closed
+    fingers for a push; guarded descents slow down above it."""
+    res = cell.heightmap_resolution
+    half = config.gripper_open_width_m / 2 + FINGER_REACH_M if request.primitive == Primitive.GRASP else FINGER_REACH_M
+    radius = max(0, int(round(half / res)))
+    return float(primitives.local_top(height_m, request.row, request.col, radius) + cell.workspace.z_min)
+
+
+def run_primitive(arm: Arm, request: PrimitiveRequest, x: float, y: float, top: float,
+                  clear_z: float | None = None) -> primitives.PrimitiveOutcome:
     if request.primitive == Primitive.GRASP:
-        return primitives.grasp(arm, x, y, top, float(request.angle_rad), float(request.grasp_depth_m))
-    return primitives.push(arm, x, y, top, float(request.angle_rad))
+        return primitives.grasp(arm, x, y, top, float(request.angle_rad), float(request.grasp_depth_m), clear_z)
+    return primitives.push(arm, x, y, top, float(request.angle_rad), clear_z)
 
 
 def recover(arm: Arm, cell: CellConfig, config: ExecutorConfig, settle: bool = False) -> bool:
@@ -217,7 +243,8 @@ def score(request: PrimitiveRequest, outcome: primitives.PrimitiveOutcome, befor
     after_height = after.height if after is not None else before.height
     return rewards.score_primitive(request.primitive, request.row, request.col, request.rotation, request.angle_rad,
                                    outcome.grasp_success, outcome.gripper_width_m, before.height, after_height,
-                                   before.stamp_ns * 1e-9, (after.stamp_ns if after is not None else 0) * 1e-9)
+                                   before.stamp_ns * 1e-9, (after.stamp_ns if after is not None else 0) * 1e-9,
+                                   max_force_n=outcome.max_force_n, contact_stop=outcome.contact_stop)
 
 
 def execute_step(arm: Arm, cell: CellConfig, config: ExecutorConfig, request: PrimitiveRequest,
@@ -239,19 +266,21 @@ def execute_step(arm: Arm, cell: CellConfig, config: ExecutorConfig, request: Pr
     request = dataclasses.replace(request, primitive=Primitive.parse(request.primitive))
     name = request.primitive.label
     x, y, top = target_of(request, before.height, cell, config)
+    clear_z = clear_top(request, before.height, cell, config)
     try:
-        outcome = run_primitive(arm, request, x, y, top)
+        outcome = run_primitive(arm, request, x, y, top, clear_z)
     except Cancelled as error:
         if recovery_should_stop is not None and recovery_should_stop():
             return StepResult(False, f"{name} {error}, not sent home", request, before, cancelled=True,
                               recovered=False)
         recovered = recover(arm.with_stop(recovery_should_stop), cell, config, settle=True)
         return StepResult(False, f"{name} {error}, " + ("then sent home" if recovered else "not home (see the log)"),
-                          request, before, cancelled=True, recovered=recovered)
+                          request, before, cancelled=True, recovered=recovered, failed_max_force_n=arm.max_force_n)
     except FAILURES as error:
         LOG.warning("%s at (%.3f, %.3f) failed: %s", name, x, y, error)
         recovered = recover(arm, cell, config)
-        return StepResult(False, f"{name} failed: {error}", request, before, recovered=recovered)
+        return StepResult(False, f"{name} failed: {error}", request, before, recovered=recovered,
+                          failed_max_force_n=arm.max_force_n)
     try:
         after = observe_after()
     except Cancelled as error:
@@ -262,5 +291,5 @@ def execute_step(arm: Arm, cell: CellConfig, config: ExecutorConfig, request: Pr
     return result
 
 
-__all__ = ["FAILURES", "InvalidRequest", "PrimitiveRequest", "StepResult", "execute_step", "recover", "run_primitive",
+__all__ = ["FAILURES", "InvalidRequest", "clear_top", "PrimitiveRequest", "StepResult", "execute_step", "recover", "run_primitive",
            "score", "target_of", "validate_request"]

@@ -14,3 +14,9 @@ float64 gripper_width
 # Stamps of the heightmaps before and after the action.
 builtin_interfaces/Time heightmap_before_stamp
 builtin_interfaces/Time heightmap_after_stamp
+# Largest filtered contact force at the flange (|F| of /force_torque_sensor_broadcaster/wrench)
+# during the primitive, newtons; 0 where no wrench came.
+float64 max_force
+# A guarded motion stopped on contact (grasp descent: a finger landed on something; push: the
+# force limit was reached); what the executor did then is in docs/design.md.
+bool contact_stop

@@ -72,9 +72,11 @@ class PolicyConfig:
     jaw_grasp_depth_m: float = BUILTIN_SIM_CELL["grasp_depth_m"]
     """How far below the local top the fingertips go (m); policy_node: the cell's grasp_depth_m
     (the executor's)."""
-    jaw_colour_tolerance: float = 0.03
+    jaw_colour_tolerance: float = 0.0
     """Raised cells between the jaws whose chromaticities (channel / sum) differ by more than this
-    are two objects, even where touching or stacked blocks show no gap in height (0 = heights only)."""
+    are two objects, even where touching or stacked blocks show no gap in height (0 = heights only,
+    the default: the colour rule relies on flat-coloured blocks, which real objects are not; with
+    guarded descents a finger landing on a neighbour is a failed grasp the network learns from)."""
     replay_capacity: int = 4000
     """Transitions kept for prioritised replay (oldest dropped first)."""
     replay_power: float = 2.0

@@ -21,6 +21,7 @@ from vpg_perception.calibration_target import CheckerboardTarget
 from vpg_perception.cell_config import CellConfig, find_config_dir, read_node_parameters
 from vpg_sim_bridge.bullet_connect import direct_client
 from vpg_sim_bridge.camera import RenderSettings, matrix_to_quaternion
+from vpg_sim_bridge.contacts import ContactSample, flange_wrench, robot_contacts
 from vpg_sim_bridge.gripper import Gripper
 from vpg_sim_bridge.objects import BlockAsset, load_block_asset
 from vpg_sim_bridge.renderer import MirrorObject, MirrorRenderer, VisualSnapshot
@@ -162,6 +163,7 @@ class SimCell:
         if missing:
             raise ValueError(f"joint_names {missing} are not UR5 joints ({list(UR5_JOINT_NAMES)}); fix the cell config")
         self._arm_joints = [joints[n] for n in self.limits.names]
+        self._link_names = {-1: "base_link", **{index: name for name, index in links.items()}}
         self._tcp_link = links["tcp"]
         self._tool0_link = links["tool0"]
         for j in range(-1, p.getNumJoints(self._robot)):
@@ -387,6 +389,17 @@ class SimCell:
         return self.gripper_width()
 
     # --- sensing -----------------------------------------------------------------------------
+    def wrench(self) -> np.ndarray:
+        """(fx, fy, fz, tx, ty, tz), N and N m: what touches the robot, at the flange in tool0
+        axes (vpg_sim_bridge.contacts.flange_wrench), from the last physics step."""
+        return flange_wrench(self._p, self._robot, self._tool0_link)
+
+    def contacts(self) -> list[ContactSample]:
+        """Ground truth: every robot link touching an object (by name), the table or the floor."""
+        names = {o.body: o.placed.name for o in self._objects}
+        names[self._table], names[self._floor] = "table", "floor"
+        return robot_contacts(self._p, self._robot, self._link_names, names)
+
     def visual_snapshot(self) -> VisualSnapshot:
         """What the camera would see now (cheap: poses only); render it with ``self.renderer``."""
         p = self._p

@@ -44,10 +44,12 @@ class InProcessCell:
     ``time_step_s``: physics step (default: sim_node's ``time_step_s`` from config/sim_cell.yaml).
     ``restart_clock``: every reset starts simulated time at 0 again, so a run depends only on its
     seed, not on the runs before it in this process (testing); training keeps one clock.
+    ``record_trace``: each step carries its trace (``EpisodeStep.trace``: wrench, ground-truth
+    contacts and phase per control period) for recordings; off by default, it costs time.
     """
 
     def __init__(self, config: CellConfig | None = None, time_step_s: float | None = None,
-                 restart_clock: bool = False):
+                 restart_clock: bool = False, record_trace: bool = False):
         from vpg_executor.sim_motion import SimCellBackend
         from vpg_sim_bridge.cell import SimCell
 
@@ -58,9 +60,27 @@ class InProcessCell:
             time_step_s = float(sim_params.get("time_step_s", 1.0 / 240.0))
         self.executor = executor_config()
         self.sim = SimCell(self.config, time_step_s=time_step_s, shared_params=read_node_parameters(path))
-        self.backend = SimCellBackend(self.sim, self.executor)
+        self.backend = SimCellBackend(self.sim, self.executor, on_sample=self._on_sample)
         self._latest: HeightmapData | None = None
         self.restart_clock = restart_clock
+        self.record_trace = record_trace
+        self._trace: list | None = None
+        self._phase = ("", 0)
+
+    def _on_phase(self, primitive: int, phase: str) -> None:
+        self._phase = (phase, int(primitive))
+        if self._trace is not None:
+            self._record(self.sim.sim_time_s, self.backend.wrench())
+
+    def _on_sample(self, time_s: float, wrench: np.ndarray) -> None:
+        if self._trace is not None:
+            self._record(time_s, wrench)
+
+    def _record(self, time_s: float, wrench: np.ndarray) -> None:
+        from vpg_bringup.inprocess.trace import TraceSample
+        phase, primitive = self._phase
+        self._trace.append(TraceSample(time_ns=int(round(time_s * 1e9)), primitive=primitive, phase=phase,
+                                       wrench=np.asarray(wrench, dtype=float), contacts=self.sim.contacts()))
 
     def close(self) -> None:
         self.sim.close()
@@ -102,13 +122,22 @@ class InProcessCell:
         from vpg_executor.step import execute_step
 
         before = self.observe()
+        request = request_of(decision)
+        self._trace = [] if self.record_trace else None
 
         def observe_after() -> HeightmapData:
             self._latest = None
             return self.observe()
 
-        result = execute_step(Arm(self.backend, self.config, self.executor), self.config, self.executor,
-                              request_of(decision), before, observe_after)
+        arm = Arm(self.backend, self.config, self.executor,
+                  on_phase=lambda phase: self._on_phase(request.primitive, phase))
+        result = execute_step(arm, self.config, self.executor, request, before, observe_after)
+        trace, self._trace = self._trace, None
+        if trace is not None:
+            self._phase = ("done" if result.ok else "failed", int(request.primitive))
+            self._trace = trace
+            self._record(self.sim.sim_time_s, self.backend.wrench())
+            self._trace = None
         if not result.ok:
             if not result.recovered:
                 LOG.error("teleporting the arm home: it could not get there after a failure")
@@ -118,4 +147,4 @@ class InProcessCell:
             result.after = observe_after()
         return EpisodeStep(result.request.primitive, result.grasp_success, result.change_detected, result.reward,
                            self.objects_left(), result.ok, result.message, result.gripper_width_m, result.before,
-                           result.after, result.score)
+                           result.after, result.score, trace)
