@@ -53,6 +53,23 @@ executor_node:
     push_min_height_m: 0.01
     push_length_m: 0.1
     local_top_radius_m: 0.01
+    # Contact guards on /force_torque_sensor_broadcaster/wrench (N): a grasp descent stops when the
+    # filtered |F| passes contact_force_limit_n (the open fingers may touch nothing before they
+    # close), a push when it passes push_force_limit_n (pressing into the table or a wedged pile);
+    # 0 turns a guard off. Filter: mean |F| of force_filter_samples samples (control periods).
+    # Guarded descents slow to guarded_speed_m_s (m/s) guard_start_m above the highest point under
+    # the open jaws. A descent stopped on contact closes only with the TCP min_hold_depth_m below the
+    # local top, else it lifts off as a failed grasp. require_wrench: refuse a guarded motion when
+    # no wrench has arrived. A UR's wrench estimate from joint currents is noisy
+    # (CB3 about +-5 N, e-series about +-2 N at rest, more while moving; zero it at the pose where the
+    # descents start): 15 N over 5 samples (40 ms) keeps noise from stopping a free descent.
+    contact_force_limit_n: 15.0
+    push_force_limit_n: 60.0
+    force_filter_samples: 5
+    guarded_speed_m_s: 0.03
+    guard_start_m: 0.01
+    min_hold_depth_m: 0.015
+    require_wrench: true
     # The opening is gripper_open_width_m in "/**".
     gripper_closed_width_m: 0.0
     grasp_success_min_width_m: 0.008
@@ -65,7 +82,8 @@ executor_node:
     record_topics: [/camera/camera/color/image_raw, /camera/camera/aligned_depth_to_color/image_raw,
                     /camera/camera/color/camera_info, /vpg/heightmap, /joint_states, /onrobot/joint_states,
                     /scaled_joint_trajectory_controller/joint_trajectory,
-                    /onrobot/finger_width_controller/commands, /vpg/transitions, /vpg/executed_action]
+                    /onrobot/finger_width_controller/commands, /vpg/transitions, /vpg/executed_action,
+                    /force_torque_sensor_broadcaster/wrench, /vpg/executor_phase]
 
 # `vpg calibrate` on the real cell: see docs/calibration.md. Measure YOUR board and where it sits on
 # the tool before the first run, and try the grid with --dry-run at reduced speed.

@@ -101,6 +101,21 @@ executor_node:
     push_min_height_m: 0.01
     push_length_m: 0.1
     local_top_radius_m: 0.01
+    # Contact guards on /force_torque_sensor_broadcaster/wrench (N): a grasp descent stops when the
+    # filtered |F| passes contact_force_limit_n (the open fingers may touch nothing before they
+    # close), a push when it passes push_force_limit_n (pressing into the table or a wedged pile);
+    # 0 turns a guard off. Filter: mean |F| of force_filter_samples samples (control periods).
+    # Guarded descents slow to guarded_speed_m_s (m/s) guard_start_m above the highest point under
+    # the open jaws. A descent stopped on contact closes only with the TCP min_hold_depth_m below the
+    # local top, else it lifts off as a failed grasp. require_wrench: refuse a guarded motion when
+    # no wrench has arrived. The simulated wrench is noise-free, so a few newtons suffice here.
+    contact_force_limit_n: 5.0
+    push_force_limit_n: 60.0
+    force_filter_samples: 3
+    guarded_speed_m_s: 0.05
+    guard_start_m: 0.01
+    min_hold_depth_m: 0.015
+    require_wrench: true
     # RG2 widths (m): closed, and the width above which a closed grasp holds something (the opening
     # is gripper_open_width_m in "/**").
     gripper_closed_width_m: 0.0
@@ -120,7 +135,8 @@ executor_node:
     record_topics: [/camera/camera/color/image_raw, /camera/camera/aligned_depth_to_color/image_raw,
                     /camera/camera/color/camera_info, /vpg/heightmap, /joint_states, /onrobot/joint_states,
                     /scaled_joint_trajectory_controller/joint_trajectory,
-                    /onrobot/finger_width_controller/commands, /vpg/transitions, /vpg/executed_action]
+                    /onrobot/finger_width_controller/commands, /vpg/transitions, /vpg/executed_action,
+                    /force_torque_sensor_broadcaster/wrench, /vpg/executor_phase, /sim/contacts]
 
 # heightmap_node (vpg_perception): RGB-D -> /vpg/heightmap. Camera pose, workspace and resolution
 # come from the "/**" section above.

@@ -2,7 +2,8 @@
 
 Each sub-command lives in the package that owns it and is imported only when called, so
 ``vpg --help`` is instant and a broken optional part never takes the others down.
-Every handler is ``main(argv: list[str]) -> int`` with its own argparse ``--help``.
+Every handler is ``main(argv: list[str]) -> int`` with its own argparse ``--help``; a module
+holding several (``module:function``) names the one to call.
 """
 from __future__ import annotations
 
@@ -22,6 +23,8 @@ COMMANDS: dict[tuple[str, ...], tuple[str, str]] = {
     ("calibrate",): ("vpg_bringup.calibration.cli", "camera pose in the robot frame from a checkerboard on the tool"),
     ("bag", "info"): ("vpg_executor.bag_cli", "topics, message counts and duration of a recorded bag"),
     ("bag", "repair"): ("vpg_executor.bag_repair_cli", "a complete, readable copy of a bag whose recorder was killed"),
+    ("bag", "contacts"): ("vpg_executor.bag_cli:contacts_main",
+                          "collisions recomputed from a simulated run's wrench and contact log"),
 }
 
 
@@ -49,13 +52,14 @@ def main(argv: list[str] | None = None) -> int:
     if found is None:
         print(f"vpg: unknown command {' '.join(argv[:2])!r}\n\n{usage()}", file=sys.stderr)
         return 2
-    module_name, rest = found
+    target, rest = found
+    module_name, _, function = target.partition(":")
     try:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as error:
         print(f"vpg: {' '.join(argv[:2])} is not available in this install ({error})", file=sys.stderr)
         return 2
-    return int(module.main(rest) or 0)
+    return int(getattr(module, function or "main")(rest) or 0)
 
 
 if __name__ == "__main__":

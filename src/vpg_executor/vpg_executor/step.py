@@ -219,6 +219,9 @@ def recover(arm: Arm, cell: CellConfig, config: ExecutorConfig, settle: bool = F
     (out of the camera's view), so the loop can go on. ``settle``: first wait until the arm has
     come to rest (a stop may still be braking it). False (logged) when the arm could not be
     brought home: the cell needs a look, or ``arm.should_stop`` (the node shutting down) stopped it."""
+    # Told apart from the primitive's own phases, so a contact check does not take the recovery's
+    # contacts for a descent's.
+    arm.on_phase("recover")
     try:
         if settle:
             arm.wait_until_still()
