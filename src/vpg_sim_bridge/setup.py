@@ -6,10 +6,11 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
-    # The VPG block set (meshes, test cases, frame fit, licence) is package data, so every install
-    # (pip, editable, colcon) carries it beside objects.py; see vpg_objects/README.md.
+    # The VPG block set (meshes, test cases, frame fit, licence) and this project's packed test cases
+    # (packed_cases/, scripts/make_packed_cases.py) are package data, so every install (pip, editable,
+    # colcon) carries them beside objects.py; see vpg_objects/README.md.
     package_data={PACKAGE: ["py.typed", "vpg_objects/*.md", "vpg_objects/*.txt", "vpg_objects/*.json",
-                            "vpg_objects/blocks/*.obj", "vpg_objects/test-cases/*.txt"]},
+                            "vpg_objects/blocks/*.obj", "vpg_objects/test-cases/*.txt", "packed_cases/*.txt"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),

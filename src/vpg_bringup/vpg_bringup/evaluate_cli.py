@@ -2,10 +2,13 @@
 (default) or with the same libraries in this process (--inprocess).
 
 Each run resets the policy's weights to the checkpoint (as the original's test mode does), resets
-the cell to a seeded random scene or a test case, and acts greedily until the table is clear or
-more than 10 consecutive actions change nothing. The policy is tested with the settings stored in
-its checkpoint on both paths. Writes evaluation.json, evaluation.md and evaluation.png under
---out; --json prints the summary on stdout.
+the cell to a seeded random scene, a test case or a packed scene, and acts greedily until the table
+is clear or more than 10 consecutive actions change nothing. The policy is tested with the settings
+stored in its checkpoint on both paths. Writes evaluation.json, evaluation.md and evaluation.png
+under --out; --json prints the summary on stdout.
+
+Scenarios: --scenario (repeatable) picks them by kind; --random N and --test-cases DIR add theirs;
+with none of these, the paper's: random-30 and the 11 shipped upstream test cases.
 """
 from __future__ import annotations
 
@@ -26,16 +29,26 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--weights", type=pathlib.Path,
                         help="checkpoint to test (default: the method's shipped weights under weights/)")
     parser.add_argument("--method", choices=METHODS, default="vpg")
+    parser.add_argument("--scenario", action="append", choices=evaluation.SCENARIO_KINDS, metavar="NAME",
+                        help="add scenarios of this kind (repeatable): random = random drops of --random N "
+                             "objects (default 30); test-cases = the files of --test-cases (default the 11 "
+                             "shipped upstream cases); packed = a packed scene generated from each run's seed "
+                             "(vpg_sim_bridge.packed_scenes, family drawn from the seed); packed-cases = one "
+                             "scenario per shipped packed file (packed-<family>-<k>.txt)")
     parser.add_argument("--random", type=positive_int, metavar="N", help="random scenes of N objects (default 30 when "
-                        "neither --random nor --test-cases is given)")
+                        "no scenario option is given)")
     parser.add_argument("--test-cases", type=pathlib.Path, metavar="DIR",
                         help="directory of upstream-format test-case files (default with no scenario "
                              "options: the 11 upstream test cases shipped in vpg_sim_bridge)")
-    parser.add_argument("--max-cases", type=positive_int, help="use only the first K test-case files")
+    parser.add_argument("--max-cases", type=positive_int, help="use only the first K files of each test-case "
+                        "folder (test-cases, packed-cases)")
     parser.add_argument("--runs", type=positive_int, default=30, help="runs per scenario (paper: 30)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the first run; run i uses seed + i")
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/evaluate"))
-    parser.add_argument("--record", metavar="NAME", help="graph: record the whole evaluation to bags/NAME.mcap")
+    parser.add_argument("--record", metavar="NAME",
+                        help="record the evaluation to bags/NAME.mcap: through the graph every recorded topic "
+                             "(executor_node's record_topics); with --inprocess /vpg/heightmap and "
+                             "/vpg/transitions (an existing bag is not overwritten)")
     parser.add_argument("--attach", action="store_true", help="use an already running graph instead of starting one")
     parser.add_argument("--max-no-change", type=non_negative_int, default=10,
                         help="a run fails after more than this many consecutive actions that change nothing")
@@ -80,25 +93,44 @@ def graph_backend(weights: pathlib.Path, method: str, attach: bool = False, reco
         yield GraphCell(client), GraphAgent(client)
 
 
+def inprocess_recorder(name: str | None):
+    """The in-process recorder of ``--record NAME`` (None without): bags/NAME.mcap under the
+    repository; FileExistsError when that bag exists (a recording is not overwritten)."""
+    if not name:
+        return None
+    from vpg_bringup.inprocess.recording import InProcessRecorder
+    from vpg_bringup.policy_settings import repo_root
+    bag = repo_root() / "bags" / f"{name}.mcap"
+    if bag.exists():
+        raise FileExistsError(f"{bag} exists: choose another --record NAME or move that bag away")
+    print(f"vpg evaluate: recording /vpg/heightmap and /vpg/transitions to {bag}", file=sys.stderr)
+    return InProcessRecorder(bag)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from vpg_bringup.graph.client import GraphUnavailable
     from vpg_bringup.policy_settings import existing_weights
     from vpg_policy.checkpoint import CheckpointError
     try:
-        scenarios = evaluation.scenarios(args.random, args.test_cases, args.max_cases)
+        scenarios = evaluation.scenarios(args.random, args.test_cases, args.max_cases, kinds=args.scenario or ())
         weights = existing_weights(args.weights, args.method)
     except FileNotFoundError as error:
         print(f"vpg evaluate: {error}", file=sys.stderr)
         return 2
     log_stream = open(args.graph_log, "w") if args.graph_log else None
+    recorder = None
     try:
+        if args.inprocess:
+            recorder = inprocess_recorder(args.record)
         backend = (inprocess_backend(weights, args.method) if args.inprocess else
                    graph_backend(weights, args.method, args.attach, args.record, log_stream,
                                  test_case_dir=args.test_cases))
+        on_step = (lambda record, step, decision: recorder.write_step(step, decision)) if recorder else None
         with backend as (cell, agent):
-            records = evaluation.evaluate(cell, agent, scenarios, args.runs, args.seed, args.max_no_change)
-    except (FileNotFoundError, ValueError, CheckpointError) as error:
+            records = evaluation.evaluate(cell, agent, scenarios, args.runs, args.seed, args.max_no_change,
+                                          on_step=on_step)
+    except (FileNotFoundError, FileExistsError, ValueError, CheckpointError) as error:
         print(f"vpg evaluate: {error}", file=sys.stderr)
         return 2
     except (GraphUnavailable, RuntimeError) as error:
@@ -109,14 +141,19 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return 130
     finally:
+        if recorder is not None:
+            recorder.close()
         if log_stream:
             log_stream.close()
     summary = evaluation.write_reports(args.out, args.method, records, {
         "weights": str(weights), "seed": args.seed, "runs_per_scenario": args.runs,
-        "path": "inprocess" if args.inprocess else "graph"})
+        "path": "inprocess" if args.inprocess else "graph",
+        "scenario_list": [s._asdict() for s in scenarios]})
     print(evaluation.markdown_table((args.method, evaluation.scenario_metrics(n, r)) for n, r in records.items()),
           file=sys.stderr)
     print(f"reports in {args.out}/evaluation.{{json,md,png}}", file=sys.stderr)
+    if recorder is not None:
+        print(f"bag {recorder.path}", file=sys.stderr)
     if args.json:
         print(json.dumps({"method": summary["method"], "scenarios": summary["scenarios"]}))
     return 0

@@ -14,26 +14,48 @@ import sys
 import time
 from typing import Iterable, NamedTuple
 
-from vpg_bringup.episode import Agent, Cell, RunRecord, run_episode
+from vpg_bringup.episode import Agent, Cell, OnStep, RunRecord, run_episode
 
 
 class Scenario(NamedTuple):
-    """A named scene source: a seeded random drop of ``num_objects``, or a ``test_case`` file."""
+    """A named scene source: a seeded random drop of ``num_objects``, a ``test_case`` file, or a
+    generated packed scene (``test_case`` "packed", from each run's seed)."""
 
     name: str
     num_objects: int
     test_case: str
 
 
+# ``vpg evaluate --scenario`` names, in the order their scenarios are listed.
+SCENARIO_KINDS = ("random", "test-cases", "packed", "packed-cases")
+
+
 def scenarios(random_objects: int | None, test_cases: pathlib.Path | None, max_cases: int | None = None,
-              default_random: int = 30) -> list[Scenario]:
-    """Random scenes and/or test-case files; with neither given, random-30 and the shipped test cases."""
+              default_random: int = 30, kinds: Iterable[str] = ()) -> list[Scenario]:
+    """The scenarios of an evaluation; with no ``random_objects``, ``test_cases`` or ``kinds``,
+    random-30 and the shipped test cases (the paper's protocol).
+
+    ``kinds`` (``SCENARIO_KINDS``): "random" a random drop of ``random_objects`` (default
+    ``default_random``); "test-cases" every file of ``test_cases`` (default the shipped upstream
+    cases); "packed" a packed scene generated from each run's seed; "packed-cases" one scenario per
+    shipped packed file. ``random_objects`` or ``test_cases`` given stand for their kind too.
+    ``max_cases``: only the first K files of each folder.
+    """
+    kinds = set(kinds)
+    unknown = kinds - set(SCENARIO_KINDS)
+    if unknown:
+        raise ValueError(f"unknown scenario {', '.join(sorted(unknown))}: choose from {', '.join(SCENARIO_KINDS)}")
+    if random_objects is not None:
+        kinds.add("random")
+    if test_cases is not None:
+        kinds.add("test-cases")
+    if not kinds:
+        kinds = {"random", "test-cases"}
     out = []
-    use_defaults = random_objects is None and test_cases is None
-    if random_objects is not None or use_defaults:
+    if "random" in kinds:
         n = random_objects if random_objects is not None else default_random
         out.append(Scenario(f"random-{n}", n, ""))
-    if test_cases is not None or use_defaults:
+    if "test-cases" in kinds:
         from vpg_sim_bridge.test_cases import test_cases_dir
         folder = pathlib.Path(test_cases or test_cases_dir())
         files = sorted(folder.glob("*.txt"))
@@ -41,12 +63,25 @@ def scenarios(random_objects: int | None, test_cases: pathlib.Path | None, max_c
             raise FileNotFoundError(f"no test-case .txt files in {folder}")
         for path in files[:max_cases] if max_cases else files:
             out.append(Scenario(path.stem, 0, str(path.resolve())))
+    if "packed" in kinds:
+        out.append(Scenario("packed", 0, "packed"))
+    if "packed-cases" in kinds:
+        from vpg_sim_bridge.test_cases import packed_cases_dir, packed_test_cases
+        files = packed_test_cases()
+        if not files:
+            raise FileNotFoundError(f"no packed-*.txt files in {packed_cases_dir()}: this vpg_sim_bridge install "
+                                    "lacks its package data; reinstall it (`make setup`)")
+        # By bare name: sim_node finds the shipped packed cases under its own install (its roots).
+        for path in files[:max_cases] if max_cases else files:
+            out.append(Scenario(path.stem, 0, path.name))
     return out
 
 
 def evaluate(cell: Cell, agent: Agent, scenario_list: Iterable[Scenario], runs: int, seed: int,
-             max_no_change: int = 10, progress=sys.stderr) -> dict[str, list[RunRecord]]:
-    """``runs`` test runs per scenario, run i with seed ``seed + i``; a progress line per run."""
+             max_no_change: int = 10, progress=sys.stderr, on_step: OnStep | None = None
+             ) -> dict[str, list[RunRecord]]:
+    """``runs`` test runs per scenario, run i with seed ``seed + i``; a progress line per run.
+    ``on_step(record, step, decision)`` after each action (``episode.run_episode``'s hook: a recorder)."""
     scenario_list = list(scenario_list)
     records: dict[str, list[RunRecord]] = {}
     total = len(scenario_list) * runs
@@ -55,7 +90,7 @@ def evaluate(cell: Cell, agent: Agent, scenario_list: Iterable[Scenario], runs: 
     for name, num_objects, test_case in scenario_list:
         for i in range(runs):
             record = run_episode(cell, agent, name, num_objects, test_case, seed + i, explore=False, train=False,
-                                 reset_weights=True, max_no_change=max_no_change)
+                                 reset_weights=True, max_no_change=max_no_change, on_step=on_step)
             records.setdefault(name, []).append(record)
             done += 1
             eta = (time.monotonic() - started) / done * (total - done)

@@ -3,8 +3,11 @@ with the same libraries in this process (--inprocess, faster), or offline from M
 
 Runs the paper's protocol (vpg_bringup.training): scenes of 10 random objects, epsilon-greedy
 actions, learning after every action, a new scene when the table is clear or after more than 10
-actions without change. Writes a JSON-lines log (train_log.jsonl, one row schema for both paths),
-a plot like the paper's Fig. 4 (train_curve.png) and checkpoints under <out>/checkpoints; a second
+actions without change. --scenario packed trains on packed scenes instead (blocks set flush, most
+of which only a push makes room to grasp), --scenario mixed on a seeded mix of both
+(--packed-fraction). Writes a JSON-lines log (train_log.jsonl, one row schema for both paths; each
+row says whether its scene was random or packed), train_config.json (the settings and the scene
+mix), a plot like the paper's Fig. 4 (train_curve.png) and checkpoints under <out>/checkpoints; a second
 call with the same --out resumes: in-process from latest.pt (the log is cut back to it), through
 the graph from the log (policy_node resumes its own latest.pt).
 """
@@ -27,6 +30,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--method", choices=METHODS, default="vpg")
     parser.add_argument("--iterations", type=positive_int, default=2500, help="actions to train for (paper: 2500)")
     parser.add_argument("--objects", type=positive_int, default=10, help="random objects per training scene")
+    parser.add_argument("--scenario", choices=training.TRAINING_SCENARIOS, default=training.RANDOM,
+                        help="training scenes: random = random drops of --objects (the paper's protocol, "
+                             "default); packed = a packed scene per episode (vpg_sim_bridge.packed_scenes, "
+                             "seed --seed + episode); mixed = each episode packed with probability "
+                             "--packed-fraction, else a random drop (drawn from --seed, so a resumed run gets "
+                             "the same scenes)")
+    parser.add_argument("--packed-fraction", type=fraction, metavar="F",
+                        help=f"--scenario mixed: share of packed episodes, between 0 and 1 exclusive "
+                             f"(default {training.DEFAULT_PACKED_FRACTION})")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/train"))
     parser.add_argument("--record", metavar="NAME", help="also record the training run to bags/NAME.mcap")
@@ -74,7 +86,7 @@ def inprocess_backend(args, run: training.TrainingRun, log_path: pathlib.Path):
     _resume_from(rows, run, f"{latest}" if resume else "")
     (args.out / "train_config.json").write_text(json.dumps(
         {"method": args.method, "objects": args.objects, "seed": args.seed, "iterations": args.iterations,
-         "path": "inprocess", "policy": config.as_dict()}, indent=2))
+         **training.scenario_summary(run), "path": "inprocess", "policy": config.as_dict()}, indent=2))
     recorder = None
     if args.record:
         from vpg_bringup.inprocess.recording import InProcessRecorder
@@ -106,6 +118,9 @@ def graph_backend(args, run: training.TrainingRun, log_path: pathlib.Path):
         yield None, None, None
         return
     _resume_from(rows, run, str(log_path) if rows else "")
+    (args.out / "train_config.json").write_text(json.dumps(
+        {"method": args.method, "objects": args.objects, "seed": args.seed, "iterations": args.iterations,
+         **training.scenario_summary(run), "path": "graph"}, indent=2))
     # weights= (empty): train from the seeded initial network, not from config/policy.yaml's shipped weights.
     params = [f"policy_node:method={args.method}", "policy_node:training=true", "policy_node:weights=",
               f"policy_node:checkpoint_dir={(args.out / 'checkpoints').resolve()}", "policy_node:resume=true"]
@@ -132,7 +147,12 @@ def _resume_from(rows: list[dict], run: training.TrainingRun, source: str) -> No
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.packed_fraction is not None and args.scenario != training.MIXED:
+        parser.error(f"--packed-fraction applies to --scenario mixed only (got --scenario {args.scenario})")
+    if args.bags and args.scenario != training.RANDOM:
+        parser.error("--scenario chooses the scenes of training in the cell; --bags trains on recorded transitions")
     if args.bags:
         from vpg_bringup.offline.train import train_offline
         try:
@@ -144,8 +164,10 @@ def main(argv: list[str] | None = None) -> int:
     from vpg_bringup.graph.client import GraphUnavailable
     args.out.mkdir(parents=True, exist_ok=True)
     log_path = args.out / "train_log.jsonl"
+    packed_fraction = (args.packed_fraction if args.packed_fraction is not None
+                       else training.DEFAULT_PACKED_FRACTION)
     run = training.TrainingRun(args.iterations, args.objects, args.seed, checkpoint_every=args.checkpoint_every,
-                               minutes=args.minutes)
+                               minutes=args.minutes, scenario=args.scenario, packed_fraction=packed_fraction)
     backend = inprocess_backend if args.inprocess else graph_backend
     reason = ""
     try:

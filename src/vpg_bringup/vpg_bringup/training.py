@@ -1,5 +1,6 @@
-"""The paper's training protocol for either backend, read top to bottom: scenes of random objects,
-epsilon-greedy actions, learning after every action, a new scene when the table is clear or after
+"""The paper's training protocol for either backend, read top to bottom: scenes of random objects
+(or, by choice, packed scenes or a seeded mix of both: ``episode_scene``), epsilon-greedy actions,
+learning after every action, a new scene when the table is clear or after
 more than 10 actions without change; one log row per action (``TrainLogRow``, the one schema of
 train_log.jsonl), a progress bar, checkpoints, and the Fig. 4 curve.
 
@@ -16,8 +17,16 @@ import sys
 import time
 from typing import Optional
 
+import numpy as np
+
 from vpg_bringup.episode import Agent, Cell, EpisodeStep, RunRecord, run_episode
 from vpg_perception.task import Primitive
+
+
+RANDOM, PACKED, MIXED = "random", "packed", "mixed"
+# ``vpg train --scenario``: every scene a random drop (the paper), every scene packed, or a mix.
+TRAINING_SCENARIOS = (RANDOM, PACKED, MIXED)
+DEFAULT_PACKED_FRACTION = 0.5
 
 
 @dataclasses.dataclass
@@ -41,6 +50,7 @@ class TrainLogRow:
     objects_left: int = 0
     td_loss: float = math.nan
     label: float = math.nan
+    scenario: str = RANDOM  # the episode's scene: RANDOM or PACKED
 
 
 def read_log(path: pathlib.Path) -> list[dict]:
@@ -114,7 +124,9 @@ class ProgressBar:
 
 @dataclasses.dataclass
 class TrainingRun:
-    """Where a run starts and when it stops. ``wall_offset_s``: wall time already spent (resume)."""
+    """Where a run starts and when it stops. ``wall_offset_s``: wall time already spent (resume).
+    ``scenario`` (``TRAINING_SCENARIOS``) and ``packed_fraction`` (used by MIXED): which scenes
+    the episodes get (``episode_scene``)."""
 
     iterations: int
     objects: int
@@ -124,6 +136,48 @@ class TrainingRun:
     wall_offset_s: float = 0.0
     checkpoint_every: int = 100
     minutes: Optional[float] = None
+    scenario: str = RANDOM
+    packed_fraction: float = DEFAULT_PACKED_FRACTION
+
+    def __post_init__(self):
+        if self.scenario not in TRAINING_SCENARIOS:
+            raise ValueError(f"scenario must be one of {', '.join(TRAINING_SCENARIOS)}, got {self.scenario!r}")
+        if not 0.0 <= self.packed_fraction <= 1.0:
+            raise ValueError(f"packed_fraction must be in 0..1, got {self.packed_fraction}")
+
+
+@dataclasses.dataclass(frozen=True)
+class EpisodeScene:
+    """The scene of one training episode, as ``Cell.reset`` takes it, and its kind for the log."""
+
+    kind: str  # RANDOM or PACKED
+    num_objects: int
+    test_case: str
+    seed: int
+
+
+def episode_scene(run: TrainingRun, episode: int) -> EpisodeScene:
+    """Episode ``episode``'s scene, seeded ``run.seed + episode``: a random drop of ``run.objects``,
+    or a packed scene (test_case "packed"); for MIXED packed with probability ``packed_fraction``.
+
+    The MIXED draw for episode k is the k-th uniform number of ``numpy.random.default_rng(run.seed)``,
+    so it depends on the seed and k alone: a resumed run (which starts at a later episode) gets the
+    scenes an uninterrupted run would have had.
+    """
+    seed = run.seed + episode
+    if run.scenario == MIXED:
+        packed = bool(np.random.default_rng(run.seed).random(episode + 1)[episode] < run.packed_fraction)
+    else:
+        packed = run.scenario == PACKED
+    if packed:
+        return EpisodeScene(PACKED, 0, "packed", seed)
+    return EpisodeScene(RANDOM, run.objects, "", seed)
+
+
+def scenario_summary(run: TrainingRun) -> dict:
+    """What train_config.json records of the scene mix."""
+    return {"scenario": run.scenario,
+            "packed_fraction": {RANDOM: 0.0, PACKED: 1.0}.get(run.scenario, run.packed_fraction)}
 
 
 class _Stop(Exception):
@@ -151,7 +205,7 @@ def train(cell: Cell, agent: Agent, run: TrainingRun, log_path: pathlib.Path, re
                               round(run.wall_offset_s + time.monotonic() - started, 2), int(decision.row),
                               int(decision.col), int(decision.rotation), int(step.objects_left or 0),
                               result.loss if result is not None else math.nan,
-                              result.label if result is not None else math.nan)
+                              result.label if result is not None else math.nan, scene.kind)
             log_file.write(json.dumps(dataclasses.asdict(row)) + "\n")
             log_file.flush()
             progress.update(run.iteration)
@@ -166,8 +220,9 @@ def train(cell: Cell, agent: Agent, run: TrainingRun, log_path: pathlib.Path, re
 
         try:
             while not stop["reason"]:
-                run_episode(cell, agent, "train", run.objects, "", run.seed + run.episode, explore=True, train=True,
-                            reset_weights=False, on_step=on_step)
+                scene = episode_scene(run, run.episode)
+                run_episode(cell, agent, f"train-{scene.kind}", scene.num_objects, scene.test_case, scene.seed,
+                            explore=True, train=True, reset_weights=False, on_step=on_step)
                 run.episode += 1
         except (_Stop, KeyboardInterrupt):
             stop["reason"] = stop["reason"] or "Ctrl-C"

@@ -5,8 +5,11 @@ uniform inside the workspace shrunk by ``margin_m`` on every side, z ``drop_heig
 Euler angles. The cell drops them one after another at ``interval_s`` of simulated time instead of
 upstream's 2 s per object, then settles until every object is still.
 
-``plan_scene`` checks a whole scene request (object count, seed, test-case file) and returns what
-the cell builds, so nothing in the world changes before a request is known to be good.
+``plan_scene`` checks a whole scene request (object count, seed, test-case file, packed scene) and
+returns what the cell builds, so nothing in the world changes before a request is known to be good.
+A request's ``test_case`` "packed" or "packed:<family>" asks for a generated packed scene
+(``packed_scenes.packed_scene`` from the request's seed), placed and settled like a test case; both
+backends (``InProcessCell.reset`` and sim_node's ``/sim/reset``) pass the string through to here.
 """
 from __future__ import annotations
 
@@ -18,6 +21,7 @@ import numpy as np
 
 from vpg_perception.cell_config import Workspace
 from vpg_sim_bridge.objects import MESH_NAMES, UPSTREAM_COLORS
+from vpg_sim_bridge.packed_scenes import FAMILIES, packed_scene
 from vpg_sim_bridge.test_cases import (PlacedObject, TestCaseError, load_frame_fit, read_test_case, resolve_test_case,
                                        rot_x, rot_y, rot_z, shifted_arrangement)
 
@@ -29,6 +33,14 @@ MAX_SEED = 2**63 - 1
 # A test-case object counts as on the table (placed) within this much below the workspace floor;
 # lower ones are the parked objects of upstream files (fallen off, hundreds of metres down).
 PARKED_BELOW_M = 0.05
+# test_case of a generated packed scene: PACKED, or PACKED + ":" + a family of packed_scenes.FAMILIES.
+PACKED = "packed"
+
+
+def is_packed_request(test_case) -> bool:
+    """Whether ``test_case`` asks for a generated packed scene ("packed" or "packed:<family>"); a
+    file name such as ``packed-cube_grid-00.txt`` is a file."""
+    return isinstance(test_case, str) and (test_case == PACKED or test_case.startswith(PACKED + ":"))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,7 +94,10 @@ def plan_scene(workspace: Workspace, num_objects: int, test_case: str | pathlib.
                frame_fit: dict[str, np.ndarray] | None = None) -> ScenePlan:
     """Check a scene request completely and return what to build; touches no world.
 
-    ``test_case`` (a file or a shipped case's name; None or "" = random drop of ``num_objects``) is
+    ``test_case`` "packed" or "packed:<family>" (``packed_scenes.FAMILIES``): a packed scene generated
+    from ``seed``, placed as generated (``num_objects`` is not used), at most ``max_objects`` of them.
+
+    Otherwise ``test_case`` (a file or a shipped case's name; None or "" = random drop of ``num_objects``) is
     resolved as ``test_cases.resolve_test_case`` resolves it under ``roots`` (None: any file, for
     in-process callers), read and checked as ``test_cases.read_test_case`` checks it, then moved by
     ``seed`` (``shifted_arrangement``); objects off the workspace are parked (left out), objects in it
@@ -94,6 +109,17 @@ def plan_scene(workspace: Workspace, num_objects: int, test_case: str | pathlib.
     seed = int(seed)
     if isinstance(max_objects, bool) or not isinstance(max_objects, (int, np.integer)) or max_objects < 1:
         raise ValueError(f"max_objects must be an integer >= 1, got {max_objects!r}")
+    if is_packed_request(test_case):
+        family = test_case[len(PACKED) + 1:] if test_case != PACKED else None
+        if family is not None and family not in FAMILIES:
+            raise ValueError(f"test_case {test_case[:80]!r}: unknown packed-scene family {family[:40]!r}; ask for "
+                             f"'{PACKED}' (family drawn from the seed) or '{PACKED}:<family>' with one of "
+                             f"{', '.join(FAMILIES)}")
+        objects = packed_scene(workspace, seed, family)
+        if len(objects) > max_objects:
+            raise ValueError(f"packed scene {test_case}, seed {seed}: {len(objects)} objects, more than "
+                             f"max_objects = {max_objects}")
+        return ScenePlan(tuple(objects), False, f"packed scene {test_case}, seed {seed}: {len(objects)} objects placed")
     if test_case:
         path = resolve_test_case(test_case, roots)
         fit = frame_fit if frame_fit is not None else load_frame_fit()

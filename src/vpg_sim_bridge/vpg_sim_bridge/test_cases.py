@@ -4,8 +4,10 @@ Orientation: ``R_world = Rx(A) @ Ry(B) @ Rz(C) @ P[mesh]`` with the per-mesh pre
 ``test_case_frame_fit.json``, applied to OBJ vertices relative to their bounding-box centre; the
 test-case frame is base_link. Positions are metres, angles radians.
 
-The 11 upstream files ship in the package's block-set folder (``test_cases_dir()``); a scene request
-names one of them by file name (``test-10-obj-00.txt``, or without ``.txt``) or gives a file's path.
+The 11 upstream files ship in the package's block-set folder (``test_cases_dir()``), this project's
+packed scenes (``packed_scenes``, written once by scripts/make_packed_cases.py) in ``packed_cases_dir()``;
+a scene request names one of them by file name (``test-10-obj-00.txt``, ``packed-cube_grid-00.txt``, or
+without ``.txt``) or gives a file's path. ``write_test_case`` writes the format.
 Where the request comes from another process (sim_node's ``/sim/reset``), the path must lie under a
 configured root folder (``resolve_test_case(..., roots=...)``); in-process callers may name any file.
 A file is read and checked completely (``read_test_case``) before anything uses it.
@@ -26,6 +28,9 @@ from vpg_sim_bridge.objects import MESH_NAMES, VENDORED_OBJECTS_DIR, objects_dir
 
 FRAME_FIT_FILE = "test_case_frame_fit.json"
 TEST_CASES_SUBDIR = "test-cases"
+# This project's packed test cases: package data beside this module (not in the vendored block set,
+# which holds upstream's files only).
+PACKED_CASES_DIR = pathlib.Path(__file__).resolve().parent / "packed_cases"
 # A line is ten numbers of at most ~26 characters each: 1 KiB a line is generous, and bounds what a
 # request can make the node read.
 MAX_LINE_BYTES = 1024
@@ -85,11 +90,23 @@ def test_cases_dir() -> pathlib.Path:
 test_cases_dir.__test__ = False
 
 
+def packed_cases_dir() -> pathlib.Path:
+    """The folder of the shipped packed test cases (``packed-<family>-<k>.txt``), package data of
+    vpg_sim_bridge, written against the package's own ``test_case_frame_fit.json``."""
+    return PACKED_CASES_DIR
+
+
+def packed_test_cases() -> list[pathlib.Path]:
+    """The shipped packed test-case files, sorted."""
+    return sorted(packed_cases_dir().glob("packed-*.txt"))
+
+
 def shipped_test_case_roots() -> list[pathlib.Path]:
-    """The folders of the shipped test cases: the package's own and, where ``$VPG_OBJECTS_DIR`` is
-    set, that copy's ``test-cases/`` (each resolved, without duplicates)."""
+    """The folders of the shipped test cases: the package's own upstream ones and, where
+    ``$VPG_OBJECTS_DIR`` is set, that copy's ``test-cases/``, then the packed cases (each resolved,
+    without duplicates)."""
     roots = []
-    for folder in (VENDORED_OBJECTS_DIR / TEST_CASES_SUBDIR, test_cases_dir()):
+    for folder in (VENDORED_OBJECTS_DIR / TEST_CASES_SUBDIR, test_cases_dir(), packed_cases_dir()):
         folder = folder.resolve()
         if folder not in roots:
             roots.append(folder)
@@ -101,7 +118,8 @@ def resolve_test_case(name_or_path: str | pathlib.Path,
     """The test-case file a request means.
 
     ``roots`` None (an in-process caller, who may read its own files): an existing file as given,
-    else a bare file name (with or without ``.txt``) looked up in ``test_cases_dir()``.
+    else a bare file name (with or without ``.txt``) looked up in ``test_cases_dir()``, then in
+    ``packed_cases_dir()``.
 
     ``roots`` given (a request from another process): a relative name is looked up under each root
     in turn (with or without ``.txt``), an absolute path taken as given; either way the path is
@@ -125,12 +143,13 @@ def resolve_test_case(name_or_path: str | pathlib.Path,
         if path.is_dir():
             raise TestCaseError(f"test case {text} is a directory, not a test-case file")
         if len(path.parts) == 1:
-            folder = test_cases_dir()
-            for candidate in (folder / path.name, folder / f"{path.name}.txt"):
-                if candidate.is_file():
-                    return candidate
+            for folder in (test_cases_dir(), packed_cases_dir()):
+                for candidate in (folder / path.name, folder / f"{path.name}.txt"):
+                    if candidate.is_file():
+                        return candidate
         raise FileNotFoundError(f"test case {text} not found: give a path to a test-case file, or the name "
-                                f"of one in {test_cases_dir()} (e.g. {_example_names()}, ...)")
+                                f"of one in {test_cases_dir()} (e.g. {_example_names()}, ...) or in "
+                                f"{packed_cases_dir()}")
     resolved_roots = [pathlib.Path(r).resolve() for r in roots]
     path = pathlib.Path(text)
     # (candidate, the roots it may resolve into): a relative name stays under the root it is joined
@@ -296,3 +315,59 @@ def shifted_arrangement(placed: list[PlacedObject], seed: int, max_shift_m: floa
 def upstream_test_cases() -> list[pathlib.Path]:
     """The 11 upstream test-case files, sorted."""
     return sorted(test_cases_dir().glob("test-10-obj-*.txt"))
+
+
+def euler_xyz(matrix: np.ndarray) -> tuple[float, float, float]:
+    """Angles (a, b, c) rad with ``rot_x(a) @ rot_y(b) @ rot_z(c) == matrix`` (a 3x3 rotation); b in
+    [-pi/2, pi/2], a and c in (-pi, pi]; at b = +-pi/2 (where only a + c or a - c is defined) c = 0."""
+    m = np.asarray(matrix, dtype=np.float64)
+    cos_b = math.hypot(float(m[0, 0]), float(m[0, 1]))
+    b = math.atan2(float(m[0, 2]), cos_b)  # not asin: that loses half the digits near +-pi/2
+    # Below sqrt(eps) a and c apart are less certain than a +- c (what remains at the lock): the
+    # angles then give the matrix to about 1e-8 either way.
+    if cos_b < 1e-8:
+        return math.atan2(float(m[2, 1]), float(m[1, 1])), b, 0.0
+    return math.atan2(-float(m[1, 2]), float(m[2, 2])), b, math.atan2(-float(m[0, 1]), float(m[0, 0]))
+
+
+def write_test_case(objects: Sequence[PlacedObject], path: str | pathlib.Path,
+                    frame_fit: dict[str, np.ndarray]) -> pathlib.Path:
+    """Write ``objects`` as an upstream-format test-case file, the inverse of ``read_test_case``:
+    one line ``MESH R G B X Y Z A B C`` per object, in order (names are not stored: reading names
+    them ``object_<line index>``), angles such that ``Rx(A) @ Ry(B) @ Rz(C) @ P[mesh]`` is the
+    object's rotation. Numbers are written in full (shortest round-trip form), so reading the file
+    back gives the same poses to rounding: exactly for a rotation of the form R @ P[mesh] (any
+    rotation, for every mesh but 2.obj, whose fitted P is written to 4 digits; for it others come
+    back within about 1e-4). Written to a temporary file first, then moved into place.
+
+    Raises ValueError for a mesh without a frame fit, a rotation that is not one, or a value that
+    ``read_test_case`` would refuse.
+    """
+    lines = []
+    for index, obj in enumerate(objects):
+        where = f"object {index} ({obj.name})"
+        if obj.mesh not in MESH_NAMES or obj.mesh not in frame_fit:
+            raise ValueError(f"{where}: mesh {obj.mesh!r} has no frame fit; the block set has "
+                             f"{', '.join(m for m in MESH_NAMES if m in frame_fit)}")
+        rotation = np.asarray(obj.rotation, dtype=np.float64)
+        if rotation.shape != (3, 3):
+            raise ValueError(f"{where}: rotation is not a 3x3 rotation matrix (shape {rotation.shape})")
+        euler = rotation @ np.linalg.inv(frame_fit[obj.mesh])
+        # The fitted P of 2.obj is written to 4 digits (orthonormal to 6e-5): a looser test than 1e-6,
+        # which still refuses anything that is no rotation.
+        if not np.allclose(euler.T @ euler, np.eye(3), atol=1e-3) or np.linalg.det(euler) < 0:
+            raise ValueError(f"{where}: rotation is not a 3x3 rotation matrix")
+        a, b, c = euler_xyz(euler)
+        values = [*obj.color_rgb, *obj.position]
+        if not all(math.isfinite(v) for v in values) or not all(0.0 <= v <= 1.0 for v in obj.color_rgb) \
+                or any(abs(v) > MAX_COORDINATE_M for v in obj.position):
+            raise ValueError(f"{where}: colour must be in 0..1 and the position finite metres within "
+                             f"{MAX_COORDINATE_M:g} m, got colour {obj.color_rgb}, position {obj.position}")
+        lines.append(" ".join([obj.mesh, *(repr(float(v) + 0.0) for v in (*values, a, b, c))]))
+    if not lines:
+        raise ValueError("a test case needs at least one object")
+    path = pathlib.Path(path)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text("\n".join(lines) + "\n")
+    os.replace(tmp, path)
+    return path
