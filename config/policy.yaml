@@ -25,9 +25,12 @@ policy_node:
     explore_end: 0.1
     explore_decay: 0.9998
     # Act only on cells at or near objects (height > mask_height_m, dilated by mask_dilation_m).
+    # 5 cm: with guarded descents a push must start beside an object, more than the closed
+    # fingers' 12 mm half-thickness away, to push it rather than stop on it (2 cm left a band of
+    # 8 mm; random pushes into packed scenes changed them 3 times in 30 against 7 with 5 cm).
     use_object_mask: false
     mask_height_m: 0.01
-    mask_dilation_m: 0.02
+    mask_dilation_m: 0.05
     # Grasp only within this height (m) of the highest cell (0 = anywhere): piles come apart from
     # the top, so a grasp does not lift what lies on the grasped object (docs/results.md).
     grasp_top_layer_m: 0.02

@@ -58,3 +58,16 @@ def test_no_complete_runs_give_zero_rates_not_errors():
 def test_action_cap_ends_a_run_that_keeps_changing_things():
     record = run(1, [(PUSH, False, True)] * 50)
     assert record.actions == 15 and "cap" in record.end_reason
+
+
+def test_push_then_grasp_success_counts_only_grasps_right_after_a_push():
+    record = run(3, [(PUSH, False, True), (GRASP, True, True), (GRASP, False, False), (PUSH, False, True),
+                     (GRASP, False, False), (PUSH, False, True), (PUSH, False, True), (GRASP, True, True),
+                     (GRASP, True, True)])
+    assert record.complete and record.pushes == 4
+    assert (record.grasps_after_push, record.grasp_successes_after_push) == (3, 2)
+    m = scenario_metrics("s", [record, run(1, [(GRASP, True, True)])])
+    assert m.pushes_per_run == 2.0 and m.grasps_after_push == 3
+    assert m.push_then_grasp_success == pytest.approx(100 * 2 / 3)
+    assert "| 2.0 | 66.7 |" in markdown_table([("vpg", m)])
+    assert scenario_metrics("s", [run(1, [(GRASP, True, True)])]).push_then_grasp_success is None

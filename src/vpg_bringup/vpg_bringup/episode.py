@@ -86,6 +86,12 @@ class RunRecord:
     grasp_attempts: int = 0
     grasp_successes: int = 0
     pushes: int = 0
+    # Grasps right after a push, and how many held: the paper's push-then-grasp success (Fig. 4).
+    grasps_after_push: int = 0
+    grasp_successes_after_push: int = 0
+    # Primitives a guarded motion stopped on contact, and the largest flange force of the run (N).
+    contact_stops: int = 0
+    max_force_n: float = 0.0
     failed_actions: int = 0
     consecutive_no_change: int = 0
     objects_left: int | None = None
@@ -107,6 +113,7 @@ class EpisodeTracker:
         self.record = record
         self.max_no_change = max_no_change
         self.max_actions = max_actions if max_actions is not None else 5 * max(record.num_objects, 1) + 10
+        self._last_primitive: Primitive | None = None
 
     def add(self, step: EpisodeStep) -> None:
         record = self.record
@@ -116,8 +123,16 @@ class EpisodeTracker:
         if step.primitive == Primitive.GRASP:
             record.grasp_attempts += 1
             record.grasp_successes += int(step.grasp_success)
+            if self._last_primitive == Primitive.PUSH:
+                record.grasps_after_push += 1
+                record.grasp_successes_after_push += int(step.grasp_success)
         else:
             record.pushes += 1
+        self._last_primitive = Primitive.parse(step.primitive)
+        score = step.score
+        if score is not None:
+            record.contact_stops += int(bool(getattr(score, "contact_stop", False)))
+            record.max_force_n = max(record.max_force_n, float(getattr(score, "max_force_n", 0.0)))
         changed = step.change_detected or step.grasp_success
         record.consecutive_no_change = 0 if changed else record.consecutive_no_change + 1
         if step.objects_left is not None:

@@ -47,11 +47,16 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/evaluate"))
     parser.add_argument("--record", metavar="NAME",
                         help="record the evaluation to bags/NAME.mcap: through the graph every recorded topic "
-                             "(executor_node's record_topics); with --inprocess /vpg/heightmap and "
+                             "(executor_node's record_topics); with --inprocess /vpg/heightmap, the wrench, "
+                             "/sim/contacts, /vpg/executor_phase and "
                              "/vpg/transitions (an existing bag is not overwritten)")
     parser.add_argument("--attach", action="store_true", help="use an already running graph instead of starting one")
     parser.add_argument("--max-no-change", type=non_negative_int, default=10,
                         help="a run fails after more than this many consecutive actions that change nothing")
+    parser.add_argument("--jaw-colour-tolerance", type=float, metavar="T",
+                        help="test with this colour rule instead of the checkpoint's: raised cells of two "
+                             "chromaticities further apart than T between the jaws are two objects (0 = heights "
+                             "only, the default; 0.03 = the rule tuned on the sim's flat-coloured blocks)")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.add_argument("--graph-log", type=pathlib.Path, help="write the nodes' output to this file")
     parser.add_argument("--inprocess", action="store_true",
@@ -60,20 +65,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 @contextlib.contextmanager
-def inprocess_backend(weights: pathlib.Path, method: str):
+def inprocess_backend(weights: pathlib.Path, method: str, overrides: dict | None = None, record_trace: bool = False):
     """(cell, agent) in this process; each run as if alone (the cell's clock restarts), so
     `--runs 1 --seed S` repeats run S - seed of a longer evaluation exactly."""
     from vpg_bringup.inprocess.cell import InProcessCell
     from vpg_bringup.inprocess.policy import InProcessPolicy
     from vpg_bringup.policy_settings import checkpoint_config
-    agent = InProcessPolicy(checkpoint_config(weights, method), weights=weights, reuse_forward=False)
-    with InProcessCell(restart_clock=True) as cell:
+    agent = InProcessPolicy(checkpoint_config(weights, method, overrides), weights=weights, reuse_forward=False)
+    with InProcessCell(restart_clock=True, record_trace=record_trace) as cell:
         yield cell, agent
 
 
 @contextlib.contextmanager
 def graph_backend(weights: pathlib.Path, method: str, attach: bool = False, record: str | None = None,
-                  log_stream=None, wait_s: float = 120.0, test_case_dir: pathlib.Path | None = None):
+                  log_stream=None, wait_s: float = 120.0, test_case_dir: pathlib.Path | None = None,
+                  overrides: dict | None = None):
     """(cell, agent) over a node graph: started here with the policy set up to test ``weights``, or
     (``attach``) one already running. ``test_case_dir``: a folder of test cases besides the shipped
     ones that /sim/reset may open (sim_node opens files under its test_case_roots only)."""
@@ -83,7 +89,7 @@ def graph_backend(weights: pathlib.Path, method: str, attach: bool = False, reco
     from vpg_bringup.policy_settings import launch_parameters
     with contextlib.ExitStack() as stack:
         if not attach:
-            params = launch_parameters(weights, method)
+            params = launch_parameters(weights, method, overrides)
             if test_case_dir is not None:
                 params.append(f"sim_node:test_case_roots={json.dumps([str(test_case_dir.resolve())])}")
             stack.enter_context(launched_graph("sim", params=params, record=record, log_stream=log_stream))
@@ -103,7 +109,8 @@ def inprocess_recorder(name: str | None):
     bag = repo_root() / "bags" / f"{name}.mcap"
     if bag.exists():
         raise FileExistsError(f"{bag} exists: choose another --record NAME or move that bag away")
-    print(f"vpg evaluate: recording /vpg/heightmap and /vpg/transitions to {bag}", file=sys.stderr)
+    print(f"vpg evaluate: recording /vpg/heightmap, /vpg/transitions, the wrench, /sim/contacts and "
+          f"/vpg/executor_phase to {bag}", file=sys.stderr)
     return InProcessRecorder(bag)
 
 
@@ -123,9 +130,12 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.inprocess:
             recorder = inprocess_recorder(args.record)
-        backend = (inprocess_backend(weights, args.method) if args.inprocess else
+        overrides = ({"jaw_colour_tolerance": args.jaw_colour_tolerance}
+                     if args.jaw_colour_tolerance is not None else None)
+        backend = (inprocess_backend(weights, args.method, overrides, record_trace=recorder is not None)
+                   if args.inprocess else
                    graph_backend(weights, args.method, args.attach, args.record, log_stream,
-                                 test_case_dir=args.test_cases))
+                                 test_case_dir=args.test_cases, overrides=overrides))
         on_step = (lambda record, step, decision: recorder.write_step(step, decision)) if recorder else None
         with backend as (cell, agent):
             records = evaluation.evaluate(cell, agent, scenarios, args.runs, args.seed, args.max_no_change,
@@ -148,6 +158,7 @@ def main(argv: list[str] | None = None) -> int:
     summary = evaluation.write_reports(args.out, args.method, records, {
         "weights": str(weights), "seed": args.seed, "runs_per_scenario": args.runs,
         "path": "inprocess" if args.inprocess else "graph",
+        "jaw_colour_tolerance_override": args.jaw_colour_tolerance,
         "scenario_list": [s._asdict() for s in scenarios]})
     print(evaluation.markdown_table((args.method, evaluation.scenario_metrics(n, r)) for n, r in records.items()),
           file=sys.stderr)

@@ -111,6 +111,11 @@ class ScenarioMetrics:
     grasp_attempts: int
     grasp_successes: int
     actions: int
+    # Over all runs: pushes per run, and grasps right after a push that held (%, None with none).
+    pushes_per_run: float = 0.0
+    grasps_after_push: int = 0
+    push_then_grasp_success: float | None = None
+    contact_stops: int = 0
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -122,6 +127,7 @@ def scenario_metrics(scenario: str, records: Iterable[RunRecord]) -> ScenarioMet
     complete = [r for r in records if r.complete]
     grasp_rates = [r.grasp_successes / r.grasp_attempts for r in complete if r.grasp_attempts]
     efficiencies = [r.num_objects / r.actions for r in complete if r.actions]
+    after_push = sum(r.grasps_after_push for r in records)
     return ScenarioMetrics(
         scenario=scenario,
         runs=len(records),
@@ -132,15 +138,22 @@ def scenario_metrics(scenario: str, records: Iterable[RunRecord]) -> ScenarioMet
         grasp_attempts=sum(r.grasp_attempts for r in records),
         grasp_successes=sum(r.grasp_successes for r in records),
         actions=sum(r.actions for r in records),
+        pushes_per_run=sum(r.pushes for r in records) / len(records) if records else 0.0,
+        grasps_after_push=after_push,
+        push_then_grasp_success=(100.0 * sum(r.grasp_successes_after_push for r in records) / after_push
+                                 if after_push else None),
+        contact_stops=sum(r.contact_stops for r in records),
     )
 
 
 def markdown_table(rows: Iterable[tuple[str, ScenarioMetrics]]) -> str:
-    lines = ["| method | scenario | runs | completion % | grasp success % | action efficiency % |",
-             "|---|---|---:|---:|---:|---:|"]
+    lines = ["| method | scenario | runs | completion % | grasp success % | action efficiency % | pushes / run | "
+             "push-then-grasp % |",
+             "|---|---|---:|---:|---:|---:|---:|---:|"]
     for method, m in rows:
+        after_push = "-" if m.grasps_after_push == 0 else f"{m.push_then_grasp_success:.1f}"
         lines.append(f"| {method} | {m.scenario} | {m.runs} | {m.completion:.1f} | {m.grasp_success:.1f} | "
-                     f"{m.action_efficiency:.1f} |")
+                     f"{m.action_efficiency:.1f} | {m.pushes_per_run:.1f} | {after_push} |")
     return "\n".join(lines)
 
 

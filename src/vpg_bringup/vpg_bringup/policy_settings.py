@@ -60,9 +60,10 @@ def make_policy_config(method: str, seed: int, overrides: Optional[dict] = None)
     return PolicyConfig.from_mapping(values)
 
 
-def checkpoint_config(weights: pathlib.Path, method: str):
-    """PolicyConfig stored in ``weights`` (CPU), test-time settings it lacks from the config files;
-    ValueError when it was trained for another method, CheckpointError when it cannot be read."""
+def checkpoint_config(weights: pathlib.Path, method: str, overrides: Optional[dict] = None):
+    """PolicyConfig stored in ``weights`` (CPU), test-time settings it lacks from the config files,
+    then ``overrides`` (test-time settings to try, e.g. the colour rule); ValueError when it was
+    trained for another method, CheckpointError when it cannot be read."""
     from vpg_policy.checkpoint import read_checkpoint
     from vpg_policy.config import PolicyConfig
     stored = read_checkpoint(weights)["config"]
@@ -72,12 +73,12 @@ def checkpoint_config(weights: pathlib.Path, method: str):
     # A test-time setting the checkpoint does not store comes from the config files, as policy_node
     # takes it from its parameter files on the graph path.
     defaults = {k: v for k, v in policy_defaults().items() if k in TESTED_SETTINGS}
-    return PolicyConfig.from_mapping({**defaults, **stored, "device": "cpu"})
+    return PolicyConfig.from_mapping({**defaults, **stored, **(overrides or {}), "device": "cpu"})
 
 
-def launch_parameters(weights: pathlib.Path, method: str) -> list[str]:
+def launch_parameters(weights: pathlib.Path, method: str, overrides: Optional[dict] = None) -> list[str]:
     """policy_node parameters (``node:name=value``) that test ``weights`` as the in-process path does."""
-    config = checkpoint_config(weights, method)
+    config = checkpoint_config(weights, method, overrides)
     params = [f"policy_node:method={method}", "policy_node:training=false",
               f"policy_node:weights={weights.resolve()}"]
     params += [f"policy_node:{k}={str(v).lower() if isinstance(v, bool) else v}"

@@ -56,7 +56,7 @@ class PolicyConfig:
     """Act only on cells at or near objects (height above ``mask_height_m``, dilated)."""
     mask_height_m: float = 0.01
     """Height above the table (m) that counts as an object for the mask."""
-    mask_dilation_m: float = 0.02
+    mask_dilation_m: float = 0.05
     """Dilation of the object mask (m), so pushes may start just beside an object."""
     grasp_top_layer_m: float = 0.02
     """Grasp only cells at most this far (m) below the highest cell of the heightmap (0 = anywhere).
