@@ -134,3 +134,18 @@ def test_a_restarted_clock_makes_a_run_independent_of_the_runs_before_it():
     assert after_other_runs[:3] == first_run[:3]
     np.testing.assert_array_equal(after_other_runs[3], first_run[3])
     np.testing.assert_array_equal(after_other_runs[4], first_run[4])
+
+
+@pytest.mark.slow
+def test_a_packed_evaluation_run_is_reproducible_from_its_seed(tmp_path):
+    """The same seed gives the same pack and, with guarded motions and the shipped policy, the same
+    run to the action, the push and the newton."""
+    from vpg_bringup.evaluate_cli import main
+    reports = []
+    for k in range(2):
+        out = tmp_path / f"run{k}"
+        assert main(["--inprocess", "--scenario", "packed", "--runs", "1", "--seed", "7", "--out", str(out)]) == 0
+        run = json.loads((out / "evaluation.json").read_text())["runs"]["packed"][0]
+        reports.append({key: value for key, value in run.items() if key != "wall_time_s"})
+    assert reports[0]["actions"] > 0 and reports[0]["num_objects"] > 1
+    assert reports[0] == reports[1]
