@@ -10,7 +10,8 @@ import pytest
 
 from conftest import node_env
 from vpg_bringup.episode import EpisodeStep
-from vpg_bringup.inprocess.recording import CONTACTS_TOPIC, PHASE_TOPIC, WRENCH_TOPIC, InProcessRecorder
+from vpg_bringup.inprocess.recording import (CONTACTS_TOPIC, HEIGHTMAP_TOPIC, PHASE_TOPIC, WRENCH_TOPIC,
+                                             InProcessRecorder)
 from vpg_bringup.inprocess.trace import TraceSample, check_trace
 from vpg_perception.cell_config import Workspace
 from vpg_perception.heightmap import HeightmapData
@@ -190,3 +191,85 @@ def test_real_inprocess_steps_recorded_and_checked(tmp_path):
             assert primitive["grasp_success"] in (None, step.grasp_success)
         assert math.isfinite(primitive["start_s"])
     assert same_verdict(check_trace(steps), report)
+
+
+def log_times_and_heightmaps(path):
+    """(log times in file order, header stamps of the /vpg/heightmap messages)."""
+    from rclpy.serialization import deserialize_message
+    from vpg_executor.recorder import read_messages
+    from vpg_interfaces.msg import Heightmap
+    log_times, heightmap_stamps = [], []
+    for message in read_messages(path):
+        log_times.append(message.log_time_ns)
+        if message.topic == HEIGHTMAP_TOPIC:
+            stamp = deserialize_message(message.data, Heightmap).header.stamp
+            heightmap_stamps.append(stamp.sec * 1_000_000_000 + stamp.nanosec)
+    return log_times, heightmap_stamps
+
+
+def test_runs_that_restart_the_clock_are_checked_run_by_run(tmp_path):
+    # An in-process evaluation restarts the clock at every run: the second run's stamps repeat
+    # the first's. Each primitive keeps its own samples, phases and Transition.
+    first = [grasp_step(1_000_000_000), push_step(10_000_000_000)]
+    second = [grasp_step(1_000_000_000, neighbour_samples=3), push_step(10_000_000_000, over_samples=5)]
+    path = record(tmp_path / "two_runs.mcap", first + second)
+    result = run_contacts(path, "--json")
+    assert result.returncode == 1, result.stderr
+    report = json.loads(result.stdout)
+    assert report["segments"] == 2 and report["incomplete"] == 0 and report["unsampled"] == []
+    assert [(p["index"], p["segment"], p["primitive"], p["outcome"]) for p in report["primitives"]] == [
+        (0, 0, "grasp", "done"), (1, 0, "push", "done"), (2, 1, "grasp", "done"), (3, 1, "push", "done")]
+    assert [p["targets"] for p in report["primitives"]] == [["object_1"], [], ["object_1"], []]
+    assert [p["transition_max_force_n"] for p in report["primitives"]] == [6.0, 20.0, 6.0, 90.0]
+    assert [(v["primitive_index"], v["segment"], v["kind"], v["body"], v["samples"]) for v in report["violations"]] == [
+        (2, 1, "neighbour", "object_2", 3), (3, 1, "push_force", "", 5)]
+    # Nothing of the second run's pressed neighbour leaked into the first run's grasp.
+    assert report["primitives"][0]["max_object_force_n"] == 0.0
+    assert same_verdict(check_trace([s for s, _ in first + second]), report)
+    # Every heightmap is in the bag, the second run's first too (its stamp repeats the first's),
+    # and the log times run on through the restart.
+    log_times, heightmap_stamps = log_times_and_heightmaps(path)
+    assert heightmap_stamps == [stamp for s, _ in first + second for stamp in (s.before.stamp_ns, s.after.stamp_ns)]
+    assert log_times == sorted(log_times)
+    assert log_times[-1] == first[-1][0].after.stamp_ns + second[-1][0].after.stamp_ns - second[0][0].before.stamp_ns
+    text = run_contacts(path)
+    assert "2 segments" in text.stdout and "(segment 1)  grasp #2" in text.stdout
+
+
+@pytest.mark.slow
+def test_a_two_run_evaluation_is_checked_run_by_run(tmp_path):
+    """Two runs of the packed scene with the shipped weights, as `vpg evaluate --inprocess --runs 2
+    --record` records them: the guarded grasps press no neighbour, and every primitive is sampled."""
+    from vpg_bringup import evaluation
+    from vpg_bringup.evaluate_cli import inprocess_backend
+    from vpg_bringup.policy_settings import existing_weights
+    path = tmp_path / "evaluation.mcap"
+    recorder = InProcessRecorder(path)
+    steps, runs = [], []
+
+    def on_step(run_record, step, decision):
+        recorder.write_step(step, decision)
+        if not runs or runs[-1] is not run_record:
+            runs.append(run_record)
+        steps.append((len(runs) - 1, step))
+
+    with inprocess_backend(existing_weights(None, "vpg"), "vpg", record_trace=True) as (cell, agent):
+        evaluation.evaluate(cell, agent, evaluation.scenarios(None, None, kinds=("packed",)), 2, 1000,
+                            on_step=on_step)
+    assert recorder.recorder.close().total_dropped == 0
+    assert len(runs) == 2 and all(step.trace for _, step in steps)
+    result = run_contacts(path, "--json")
+    assert result.returncode == 0, result.stdout + result.stderr
+    report = json.loads(result.stdout)
+    assert report["ok"] and report["violations"] == [] and report["segments"] == 2
+    assert report["unsampled"] == [] and report["incomplete"] == 0
+    assert [(p["segment"], p["primitive"], p["outcome"]) for p in report["primitives"]] == [
+        (run, step.primitive.name.lower(), "done" if step.ok else "failed") for run, step in steps]
+    for primitive, (_, step) in zip(report["primitives"], steps):
+        assert primitive["samples"] > 0
+        assert primitive["transition_max_force_n"] == pytest.approx(getattr(step.score, "max_force_n", 0.0) or 0.0)
+        assert primitive["grasp_success"] in (None, step.grasp_success)
+        assert bool(primitive["targets"]) == bool(step.grasp_success)  # only a held object is a target
+    assert same_verdict(check_trace([step for _, step in steps]), report)
+    _, heightmap_stamps = log_times_and_heightmaps(path)
+    assert len(heightmap_stamps) == len(steps) + len(runs)

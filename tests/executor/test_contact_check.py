@@ -1,4 +1,5 @@
 """The "no collisions" check on synthetic streams: what counts as a neighbour, how long is too long."""
+import dataclasses
 import json
 import math
 
@@ -217,3 +218,100 @@ def test_a_primitive_restarted_without_an_end_is_two():
     report = s.check()
     assert [(p.outcome, p.grasp_success) for p in report.primitives] == [("incomplete", False), ("done", True)]
     assert report.primitives[0].end_s == report.primitives[1].start_s
+
+
+def in_recording_order(*runs, lag_s=None):
+    """The records of ``runs`` (Streams) as one recording, each record with its ``seq``: run after
+    run, within a run by arrival (stamp + ``lag_s[stream]``: a graph recorder receives each topic
+    with its own delay), phases first at equal times."""
+    lag_s = lag_s or {}
+    out = {"phases": [], "contacts": [], "wrenches": [], "transitions": []}
+    seq = 0
+    for run in runs:
+        records = [(stream, r) for stream in out for r in getattr(run, stream)]
+        arrival = [(r.t_s if stream == "transitions" else r[0]) + lag_s.get(stream, 0.0) for stream, r in records]
+        order = sorted(range(len(records)), key=lambda k: (arrival[k], list(out).index(records[k][0]), k))
+        for k in order:
+            stream, r = records[k]
+            out[stream].append(dataclasses.replace(r, seq=seq) if stream == "transitions" else (*r, seq))
+            seq += 1
+    return out
+
+
+def check_recording(records, **kwargs):
+    return check_contacts(records["phases"], records["contacts"], records["wrenches"], records["transitions"],
+                          contact_limit_n=LIMIT_N, push_limit_n=PUSH_LIMIT_N, **kwargs)
+
+
+def numbered_transitions(stream, first):
+    """Tell the primitives' Transitions apart: the i-th says max_force first + i."""
+    stream.transitions = [dataclasses.replace(r, max_force_n=first + i) for i, r in enumerate(stream.transitions)]
+    return stream
+
+
+def test_runs_that_restart_the_clock_are_checked_run_by_run():
+    # An in-process evaluation starts the clock again at every run: the second run's stamps lie
+    # over the first's. Ordered by stamp the two would interleave; by recording order they do not.
+    first, second = Stream(), Stream()
+    first.grasp()
+    first.push()
+    second.grasp(neighbour_samples=3)
+    second.push(over_samples=4)
+    numbered_transitions(first, 1.0)
+    numbered_transitions(second, 3.0)
+    assert second.phases[0][0] == first.phases[0][0] == 0.0
+    records = in_recording_order(first, second)
+    report = check_recording(records)
+    assert report.segments == 2 and report.to_dict()["segments"] == 2
+    assert [(p.index, p.segment, p.primitive, p.outcome) for p in report.primitives] == [
+        (0, 0, "grasp", "done"), (1, 0, "push", "done"), (2, 1, "grasp", "done"), (3, 1, "push", "done")]
+    assert report.unsampled == [] and [p.transition_max_force_n for p in report.primitives] == [1.0, 2.0, 3.0, 4.0]
+    assert [p.targets for p in report.primitives] == [("object_1",), (), ("object_1",), ()]
+    assert [(v.primitive_index, v.segment, v.kind, v.body) for v in report.violations] == [
+        (2, 1, "neighbour", "object_2"), (3, 1, "push_force", "")]
+    # Each segment is checked as that run alone, with its stamps.
+    alone = second.check()
+    assert [dataclasses.replace(v, primitive_index=v.primitive_index - 2, segment=0) for v in report.violations] == \
+        alone.violations
+    assert [p.samples for p in report.primitives] == [p.samples for p in first.check().primitives + alone.primitives]
+    # seq, not the order of the lists, is the recording order.
+    shuffled = {name: list(reversed(rows)) for name, rows in records.items()}
+    assert check_recording(shuffled).to_dict() == report.to_dict()
+
+
+def test_a_restart_that_does_not_go_back_needs_no_split():
+    # A run that starts later than the last one ended shares no stamps with it: one clock will do.
+    first, second = Stream(), Stream()
+    first.grasp()
+    second.t = first.t + 1.0
+    second.grasp(neighbour_samples=3)
+    report = check_recording(in_recording_order(first, second))
+    assert report.segments == 1 and report.unsampled == []
+    assert [(v.primitive_index, v.segment, v.body) for v in report.violations] == [(1, 0, "object_2")]
+
+
+def test_a_graph_recording_whose_topics_arrive_late_is_one_clock():
+    # A graph bag holds the topics in the order the recorder received them: contacts and wrenches
+    # lag the phases, a Transition comes well after its primitive. The phases never go back.
+    s = Stream()
+    s.grasp(neighbour_samples=3)
+    s.push(over_samples=4)
+    s.grasp(success=False)
+    numbered_transitions(s, 1.0)
+    records = in_recording_order(s, lag_s={"contacts": 0.04, "wrenches": 0.02, "transitions": 0.25})
+    # Really out of stamp order: a contact recorded after a phase change that it came before.
+    assert any(c[0] < p[0] and c[2] > p[3] for p in records["phases"] for c in records["contacts"])
+    report = check_recording(records)
+    assert report.segments == 1
+    assert report.to_dict() == s.check().to_dict()
+    assert [p.transition_max_force_n for p in report.primitives] == [1.0, 2.0, 3.0]
+
+
+def test_records_with_and_without_seq_do_not_mix():
+    s = Stream()
+    s.grasp()
+    records = in_recording_order(s)
+    with pytest.raises(ValueError, match="no seq"):
+        check_recording({**records, "contacts": s.contacts})
+    with pytest.raises(ValueError, match="no seq"):
+        check_recording({**records, "phases": records["phases"][:-1] + s.phases[-1:]})

@@ -102,8 +102,11 @@ def _seconds(stamp) -> float:
 
 def read_contact_records(path: str | pathlib.Path) -> dict:
     """The check's records from a bag: {phases, contacts, wrenches, transitions, counts, complete}.
-    Times are header stamps (simulated time), not log times. FileNotFoundError / NotMcapError for a
-    bad file, MissingChannelError naming the channel that has no messages or the wrong type."""
+    Times are header stamps (simulated time), not log times; each record's ``seq`` is the message's
+    position in the file, which the check splits at clock resets by (an in-process evaluation
+    restarts the clock every run: stamps repeat, and neither they nor the log times it wrote order
+    the bag; the file order does). FileNotFoundError / NotMcapError for a bad file,
+    MissingChannelError naming the channel that has no messages or the wrong type."""
     from geometry_msgs.msg import WrenchStamped
     from rclpy.serialization import deserialize_message
     from vpg_interfaces.msg import ContactState, PrimitivePhase, Transition
@@ -116,7 +119,7 @@ def read_contact_records(path: str | pathlib.Path) -> dict:
                TRANSITION_TOPIC: Transition}
     records: dict = {"phases": [], "contacts": [], "wrenches": [], "transitions": []}
     counts: dict[str, int] = collections.Counter()
-    for message in read_messages(path):
+    for seq, message in enumerate(read_messages(path)):
         if message.topic not in expected:
             continue
         if message.type_name and message.type_name != expected[message.topic]:
@@ -126,20 +129,21 @@ def read_contact_records(path: str | pathlib.Path) -> dict:
         t = _seconds(msg.header.stamp)
         counts[message.topic] += 1
         if message.topic == PHASE_TOPIC:
-            records["phases"].append(PhaseRecord(t, int(msg.primitive), str(msg.phase)))
+            records["phases"].append(PhaseRecord(t, int(msg.primitive), str(msg.phase), seq))
         elif message.topic == CONTACTS_TOPIC:
             if not len(msg.body_names) == len(msg.robot_links) == len(msg.normal_force):
                 raise MissingChannelError(f"{path}: a {CONTACTS_TOPIC} message at {t:.3f} s has "
                                           f"{len(msg.body_names)} bodies, {len(msg.robot_links)} links and "
                                           f"{len(msg.normal_force)} forces; they must pair up")
-            records["contacts"].append(ContactRecord(t, [ContactPair(b, link, float(f)) for b, link, f
-                                                         in zip(msg.body_names, msg.robot_links, msg.normal_force)]))
+            pairs = [ContactPair(b, link, float(f)) for b, link, f in zip(msg.body_names, msg.robot_links,
+                                                                          msg.normal_force)]
+            records["contacts"].append(ContactRecord(t, pairs, seq))
         elif message.topic == WRENCH_TOPIC:
             f, q = msg.wrench.force, msg.wrench.torque
-            records["wrenches"].append(WrenchRecord(t, f.x, f.y, f.z, q.x, q.y, q.z))
+            records["wrenches"].append(WrenchRecord(t, f.x, f.y, f.z, q.x, q.y, q.z, seq))
         else:
             records["transitions"].append(TransitionRecord(t, int(msg.action.primitive), bool(msg.grasp_success),
-                                                           float(msg.max_force), bool(msg.contact_stop)))
+                                                           float(msg.max_force), bool(msg.contact_stop), seq))
     missing = [topic for topic in CONTACT_CHANNELS if not counts[topic]]
     if missing:
         reasons = "; ".join(f"{topic} ({CONTACT_CHANNELS[topic][0]}: {CONTACT_CHANNELS[topic][1]})"
@@ -179,6 +183,9 @@ def format_contacts(report, path: str, complete: bool) -> str:
              f"rule:        grasps: objects other than the target <= {report.contact_limit_n:g} N before the jaws "
              f"close; pushes: |F| <= {report.push_limit_n:g} N; a run past a limit counts when it lasts more "
              f"than {report.period_s * 1e3:.1f} ms (+{report.tolerance_s * 1e3:.1f} ms stamp slack)",
+             *([f"clock:       restarts {report.segments - 1} time(s) (an in-process evaluation restarts it every "
+                f"run): {report.segments} segments, each checked on its own; times are stamps of their segment"]
+               if report.segments > 1 else []),
              f"max force:   neighbour {d['max_neighbour_force_n']:.1f} N, target {d['max_target_force_n']:.1f} N, "
              f"push {d['max_push_force_n']:.1f} N (any duration)"]
     if d["unsampled"]:
@@ -188,7 +195,8 @@ def format_contacts(report, path: str, complete: bool) -> str:
         lines.append(f"violations:  {len(report.violations)}")
         for v in report.violations:
             where = f"{v.body} ({', '.join(v.links)})" if v.body else "wrench |F|"
-            lines.append(f"  t={v.time_s:.3f} s  {v.primitive} #{v.primitive_index}  {v.kind:<10}  {where}  "
+            segment = f" (segment {v.segment})" if report.segments > 1 else ""
+            lines.append(f"  t={v.time_s:.3f} s{segment}  {v.primitive} #{v.primitive_index}  {v.kind:<10}  {where}  "
                          f"peak {v.peak_force_n:.1f} N for {v.duration_s * 1e3:.1f} ms ({v.samples} samples) "
                          f"from {v.phase}")
     lines.append("result:      " + ("no collisions" if report.ok else "COLLISIONS"))

@@ -11,6 +11,23 @@ and ``vpg_bringup.inprocess.trace`` make them), times in seconds of simulated ti
 - wrenches: ``(t_s, fx, fy, fz, tx, ty, tz)`` as /force_torque_sensor_broadcaster/wrench;
 - transitions: ``TransitionRecord`` or ``(t_s, primitive, grasp_success[, max_force, contact_stop])``.
 
+Each record may end in ``seq``: its place in the recording (the message's position in the bag,
+in every stream alike). Give it for a recording whose clock restarts: an in-process evaluation
+starts simulated time again at every run, so one bag holds several runs over the same stamps.
+
+How it splits a recording at clock resets (only when the records carry ``seq``):
+
+- The phases, in recording order, are the skeleton: a clock segment ends where a phase stamp is
+  earlier than the one before it. One publisher stamps them, so in a graph bag (one clock) they
+  never go back, however the recorder interleaved the topics. Every primitive has phase records
+  at its first and last sample, so a segment's phases span all its samples.
+- Every other record belongs to the segment whose first phase comes last before it in the
+  recording (in-process the recorder writes each run whole, in time order, phases first).
+- Each segment is checked on its own, by stamp, as one clock. A restart that does not show as a
+  phase stamp going back starts no new segment, and needs none: its run then lies wholly after
+  the one before it in time, so ordering by stamp keeps them apart.
+- Without ``seq`` the records are taken as one clock, ordered by stamp.
+
 How it decides:
 
 - A primitive spans its first phase to its "done"/"failed". One with no end (the bag cut, or the
@@ -60,6 +77,7 @@ class PhaseRecord(NamedTuple):
     t_s: float
     primitive: int
     phase: str
+    seq: int | None = None
 
 
 class ContactPair(NamedTuple):
@@ -71,6 +89,7 @@ class ContactPair(NamedTuple):
 class ContactRecord(NamedTuple):
     t_s: float
     pairs: list[ContactPair]
+    seq: int | None = None
 
 
 class WrenchRecord(NamedTuple):
@@ -83,6 +102,7 @@ class WrenchRecord(NamedTuple):
     tx: float
     ty: float
     tz: float
+    seq: int | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,6 +114,7 @@ class TransitionRecord:
     grasp_success: bool
     max_force_n: float = 0.0
     contact_stop: bool = False
+    seq: int | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -102,7 +123,8 @@ class Violation:
 
     kind: "neighbour" (a successful grasp pressed another object than its target), "untargeted"
     (a grasp with no target pressed an object), "push_force" (|F| of a push); body: the object
-    ("" for a push); links: robot links that touched it; phase: where the run began."""
+    ("" for a push); links: robot links that touched it; phase: where the run began; segment:
+    the clock segment (0, 1, ... at each clock reset) whose stamps time_s is in."""
 
     time_s: float
     primitive_index: int
@@ -114,13 +136,15 @@ class Violation:
     peak_force_n: float
     duration_s: float
     samples: int
+    segment: int = 0
 
 
 @dataclasses.dataclass
 class PrimitiveCheck:
     """One primitive as the check saw it. outcome: "done", "failed" or "incomplete" (bag cut);
     grasp_success None for pushes; samples: contact (grasp) or wrench (push) samples checked;
-    transition_* None when no Transition matched it (a failed primitive has none in a graph run)."""
+    transition_* None when no Transition matched it (a failed primitive has none in a graph run);
+    segment: its clock segment (start_s and end_s are stamps of that clock)."""
 
     index: int
     primitive: str
@@ -135,6 +159,7 @@ class PrimitiveCheck:
     max_push_force_n: float = 0.0
     transition_max_force_n: float | None = None
     contact_stop: bool | None = None
+    segment: int = 0
 
 
 @dataclasses.dataclass
@@ -145,6 +170,8 @@ class ContactReport:
     tolerance_s: float
     primitives: list[PrimitiveCheck]
     violations: list[Violation]
+    segments: int = 1
+    """Clock segments: 1 plus the clock resets found (see the module docstring)."""
 
     @property
     def ok(self) -> bool:
@@ -184,6 +211,7 @@ class ContactReport:
             "push_limit_n": self.push_limit_n,
             "period_s": self.period_s,
             "tolerance_s": self.tolerance_s,
+            "segments": self.segments,
             "grasps_checked": self.grasps_checked,
             "pushes_checked": self.pushes_checked,
             "incomplete": sum(1 for p in self.primitives if p.outcome == "incomplete"),
@@ -208,11 +236,11 @@ class _Span:
     phases: list[tuple[float, str]]
 
 
-def _spans(phases: Iterable[tuple[float, int, str]]) -> list[_Span]:
-    """Primitives from the phase stream (stable by time, so equal stamps keep their order)."""
+def _spans(phases: Sequence[tuple[float, int, str]]) -> list[_Span]:
+    """Primitives from one clock's phase stream, in order of time (equal stamps in recording order)."""
     spans: list[_Span] = []
     current: _Span | None = None
-    for t, primitive, phase in sorted(((float(t), int(p), str(ph)) for t, p, ph in phases), key=lambda r: r[0]):
+    for t, primitive, phase in phases:
         if phase in END_PHASES:
             if current is not None:
                 current.end_s, current.outcome = t, phase
@@ -235,6 +263,44 @@ def _spans(phases: Iterable[tuple[float, int, str]]) -> list[_Span]:
     return spans
 
 
+def _seq(record, length: int) -> int | None:
+    """The trailing ``seq`` of a record with ``length`` fields before it, None where it has none."""
+    return record[length] if len(record) > length and record[length] is not None else None
+
+
+def _segment_starts(phases: list[tuple[float, int, str, int | None]]) -> list[int] | None:
+    """The ``seq`` of each clock segment's first phase, or None for records without ``seq`` (one clock)."""
+    with_seq = sum(1 for r in phases if r[3] is not None)
+    if with_seq == 0:
+        return None
+    if with_seq != len(phases):
+        raise ValueError(f"{len(phases) - with_seq} of {len(phases)} phase records have no seq: give every record "
+                         "its place in the recording, or none")
+    ordered = sorted(phases, key=lambda r: r[3])
+    starts = [ordered[0][3]]
+    for previous, record in zip(ordered, ordered[1:]):
+        if record[0] < previous[0]:  # the clock went back: a new run
+            starts.append(record[3])
+    return starts
+
+
+def _split(rows: list, starts: list[int] | None, segments: int, what: str) -> list[list]:
+    """``rows`` ((t, ..., seq)) per clock segment, each ordered by (t, seq)."""
+    parts: list[list] = [[] for _ in range(segments)]
+    if starts is None:
+        parts[0] = sorted(rows, key=lambda r: r[0])  # stable: equal stamps keep the given order
+        return parts
+    missing = sum(1 for r in rows if r[-1] is None)
+    if missing:
+        raise ValueError(f"{missing} of {len(rows)} {what} records have no seq while the phases have: give every "
+                         "record its place in the recording, or none")
+    for row in rows:
+        parts[max(bisect.bisect_right(starts, row[-1]) - 1, 0)].append(row)
+    for part in parts:
+        part.sort(key=lambda r: (r[0], r[-1]))
+    return parts
+
+
 def _phase_at(span: _Span, starts: list[float], t: float) -> str:
     """The phase of a sample at ``t`` (start_s < t <= end_s); a tie goes to the phase before."""
     return span.phases[max(bisect.bisect_left(starts, t) - 1, 0)][1]
@@ -250,9 +316,9 @@ def _in_span(times: list[float], span: _Span) -> range:
 class _Runs:
     """Runs above the limit per key; closes them into violations."""
 
-    def __init__(self, limit: float, period_s: float, tolerance_s: float, span: _Span, kind: str):
+    def __init__(self, limit: float, period_s: float, tolerance_s: float, span: _Span, kind: str, segment: int = 0):
         self.limit, self.period_s, self.tolerance_s = limit, period_s, tolerance_s
-        self.span, self.kind = span, kind
+        self.span, self.kind, self.segment = span, kind, segment
         self.open: dict[str, list] = {}  # key -> [start_t, last_t, peak, samples, links, phase]
         self.violations: list[Violation] = []
 
@@ -280,7 +346,7 @@ class _Runs:
             self.violations.append(Violation(start, self.span.index, PRIMITIVE_NAMES.get(self.span.primitive, "?"),
                                              self.kind, "" if self.kind == "push_force" else key,
                                              tuple(sorted(links)), phase,
-                                             float(peak), float(duration), samples))
+                                             float(peak), float(duration), samples, self.segment))
 
 
 def _as_transition(record) -> TransitionRecord:
@@ -290,12 +356,12 @@ def _as_transition(record) -> TransitionRecord:
 
 
 def _match_transitions(spans: list[_Span], transitions: Sequence[TransitionRecord]) -> dict[int, TransitionRecord]:
-    """Each Transition to the primitive that ended last by its stamp (a Transition is stamped with
-    the heightmap after its primitive; the next primitive may start at that very stamp), when of the
-    same kind; the first one wins."""
+    """Each Transition of one clock segment (in order of time) to the primitive that ended last by
+    its stamp (a Transition is stamped with the heightmap after its primitive; the next primitive
+    may start at that very stamp), when of the same kind; the first one wins."""
     matched: dict[int, TransitionRecord] = {}
     ends = [s.end_s for s in spans]  # in order: each primitive ends before the next starts
-    for record in sorted(transitions, key=lambda r: r.t_s):
+    for record in transitions:
         i = bisect.bisect_right(ends, record.t_s) - 1
         if i < 0 or i in matched:
             continue
@@ -304,29 +370,52 @@ def _match_transitions(spans: list[_Span], transitions: Sequence[TransitionRecor
     return matched
 
 
-def check_contacts(phases: Iterable[tuple[float, int, str]],
-                   contacts: Iterable[tuple[float, Iterable[tuple[str, str, float]]]],
+def check_contacts(phases: Iterable[Sequence],
+                   contacts: Iterable[Sequence],
                    wrenches: Iterable[Sequence[float]],
                    transitions: Iterable = (),
                    contact_limit_n: float = DEFAULT_CONTACT_LIMIT_N,
                    push_limit_n: float = DEFAULT_PUSH_LIMIT_N,
                    period_s: float = CONTROL_PERIOD_S,
                    tolerance_s: float | None = None) -> ContactReport:
-    """The collision report of one recording (see the module docstring for the rules)."""
+    """The collision report of one recording (see the module docstring for the rules and for
+    ``seq``, the records' place in the recording, which splits it at clock resets)."""
     if not (contact_limit_n > 0 and push_limit_n > 0 and period_s > 0):
         raise ValueError(f"limits and period must be positive, got contact {contact_limit_n} N, push "
                          f"{push_limit_n} N, period {period_s} s")
     tolerance_s = period_s / 4.0 if tolerance_s is None else float(tolerance_s)
-    spans = _spans(phases)
-    contact_rows = sorted(((float(t), list(pairs)) for t, pairs in contacts), key=lambda r: r[0])
-    contact_times = [t for t, _ in contact_rows]
-    wrench_rows = sorted(((float(w[0]), math.sqrt(float(w[1]) ** 2 + float(w[2]) ** 2 + float(w[3]) ** 2))
-                          for w in wrenches), key=lambda r: r[0])
-    wrench_times = [t for t, _ in wrench_rows]
-    matched = _match_transitions(spans, [_as_transition(r) for r in transitions])
-
+    phase_rows = [(float(r[0]), int(r[1]), str(r[2]), _seq(r, 3)) for r in phases]
+    contact_rows = [(float(r[0]), list(r[1]), _seq(r, 2)) for r in contacts]
+    wrench_rows = [(float(w[0]), math.sqrt(float(w[1]) ** 2 + float(w[2]) ** 2 + float(w[3]) ** 2), _seq(w, 7))
+                   for w in wrenches]
+    transition_rows = [(record.t_s, record, record.seq) for record in map(_as_transition, transitions)]
+    starts = _segment_starts(phase_rows)
+    segments = 1 if starts is None else len(starts)
+    parts = zip(_split(phase_rows, starts, segments, "phase"), _split(contact_rows, starts, segments, "contact"),
+                _split(wrench_rows, starts, segments, "wrench"),
+                _split(transition_rows, starts, segments, "transition"))
     checks: list[PrimitiveCheck] = []
     violations: list[Violation] = []
+    for segment, (seg_phases, seg_contacts, seg_wrenches, seg_transitions) in enumerate(parts):
+        spans = _spans([r[:3] for r in seg_phases])
+        for span in spans:
+            span.index += len(checks)
+        _check_segment(segment, spans, seg_contacts, seg_wrenches, [r[1] for r in seg_transitions],
+                       contact_limit_n, push_limit_n, period_s, tolerance_s, checks, violations)
+    violations.sort(key=lambda v: (v.segment, v.time_s))
+    return ContactReport(float(contact_limit_n), float(push_limit_n), float(period_s), tolerance_s, checks, violations,
+                         segments)
+
+
+def _check_segment(segment: int, spans: list[_Span], contact_rows: list, wrench_rows: list,
+                   transitions: list[TransitionRecord], contact_limit_n: float, push_limit_n: float,
+                   period_s: float, tolerance_s: float, checks: list[PrimitiveCheck],
+                   violations: list[Violation]) -> None:
+    """The primitives of one clock segment (records ordered by stamp) into ``checks`` and ``violations``."""
+    contact_times = [r[0] for r in contact_rows]
+    wrench_times = [r[0] for r in wrench_rows]
+    first = spans[0].index if spans else 0
+    matched = {first + i: record for i, record in _match_transitions(spans, transitions).items()}
     for span in spans:
         starts = [t for t, _ in span.phases]
         names = [p for _, p in span.phases]
@@ -334,7 +423,8 @@ def check_contacts(phases: Iterable[tuple[float, int, str]],
         name = PRIMITIVE_NAMES.get(span.primitive, f"primitive_{span.primitive}")
         check = PrimitiveCheck(span.index, name, span.start_s, span.end_s, span.outcome, None, (), 0,
                                transition_max_force_n=None if transition is None else float(transition.max_force_n),
-                               contact_stop=None if transition is None else bool(transition.contact_stop))
+                               contact_stop=None if transition is None else bool(transition.contact_stop),
+                               segment=segment)
         if span.primitive == GRASP:
             if transition is not None:
                 check.grasp_success = bool(transition.grasp_success)
@@ -352,7 +442,8 @@ def check_contacts(phases: Iterable[tuple[float, int, str]],
                                 links_of.setdefault(body, set()).add(link)
                         targets |= {b for b, links in links_of.items() if set(FINGER_LINKS) <= links}
             check.targets = tuple(sorted(targets))
-            runs = _Runs(contact_limit_n, period_s, tolerance_s, span, "neighbour" if targets else "untargeted")
+            runs = _Runs(contact_limit_n, period_s, tolerance_s, span, "neighbour" if targets else "untargeted",
+                         segment)
             for t, phase, pairs in samples:
                 if phase not in GRASP_CHECKED_PHASES:
                     runs.close_all()
@@ -373,9 +464,9 @@ def check_contacts(phases: Iterable[tuple[float, int, str]],
             runs.close_all()
             violations.extend(runs.violations)
         else:
-            runs = _Runs(push_limit_n, period_s, tolerance_s, span, "push_force")
+            runs = _Runs(push_limit_n, period_s, tolerance_s, span, "push_force", segment)
             for i in _in_span(wrench_times, span):
-                t, force = wrench_rows[i]
+                t, force = wrench_rows[i][:2]
                 phase = _phase_at(span, starts, t)
                 if phase not in PUSH_CHECKED_PHASES:
                     runs.close_all()
@@ -386,5 +477,3 @@ def check_contacts(phases: Iterable[tuple[float, int, str]],
             runs.close_all()
             violations.extend(runs.violations)
         checks.append(check)
-    violations.sort(key=lambda v: v.time_s)
-    return ContactReport(float(contact_limit_n), float(push_limit_n), float(period_s), tolerance_s, checks, violations)

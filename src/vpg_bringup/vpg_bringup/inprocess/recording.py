@@ -5,7 +5,13 @@ add what the graph's sim_node and executor_node publish during a motion: /vpg/ex
 each phase change (and "done"/"failed" at the end), /sim/contacts and the flange wrench at every
 sample, so ``vpg bag contacts`` checks an in-process bag as a graph one. This is the message
 edge of the in-process path: the messages are built with the perception package's conversions
-and rclpy's serializer. Log times are the header stamps (simulated time).
+and rclpy's serializer.
+
+Header stamps are the cell's simulated time. An evaluation restarts that clock at every run, so
+stamps repeat within one bag; the recorder writes each run whole and in time order, and its log
+times carry on where they stood at each restart (log time = stamp + the clock time of the runs
+before), so file order and log-time order are both recording order, as in a graph bag, and
+readers that sort by log time (players, viewers) do not interleave the runs.
 """
 from __future__ import annotations
 
@@ -32,18 +38,27 @@ def _time_msg(ns: int):
 
 
 class InProcessRecorder:
-    """Writes each new heightmap once (by stamp), a traced step's phases, contacts and wrenches,
-    and one Transition per executed step."""
+    """Writes each new heightmap once, a traced step's phases, contacts and wrenches, and one
+    Transition per executed step."""
 
     def __init__(self, path: pathlib.Path):
         self.path = pathlib.Path(path)
         self.recorder = McapRecorder(self.path, queue_messages=QUEUE_MESSAGES)
         self.recorder.add_topic(HEIGHTMAP_TOPIC, "vpg_interfaces/msg/Heightmap", qos_profiles_yaml(depth=2))
         self.recorder.add_topic(TRANSITION_TOPIC, "vpg_interfaces/msg/Transition", qos_profiles_yaml(depth=50))
-        self._written: set[int] = set()
+        self._last_heightmap = None
         self._trace_topics = False
+        self._last_stamp_ns: int | None = None
+        self._log_offset_ns = 0  # log time - stamp: grows by the clock time left behind at each restart
 
-    def _write(self, topic: str, data: bytes, log_time_ns: int) -> None:
+    def _log_time(self, stamp_ns: int) -> int:
+        if self._last_stamp_ns is not None and stamp_ns < self._last_stamp_ns:  # the cell's clock restarted
+            self._log_offset_ns += self._last_stamp_ns - stamp_ns
+        self._last_stamp_ns = stamp_ns
+        return stamp_ns + self._log_offset_ns
+
+    def _write(self, topic: str, data: bytes, stamp_ns: int) -> None:
+        log_time_ns = self._log_time(int(stamp_ns))
         # Waits for the writer rather than dropping: an offline data set must be complete.
         while not self.recorder.write(topic, data, log_time_ns=log_time_ns):
             if self.recorder.error is not None:
@@ -51,15 +66,20 @@ class InProcessRecorder:
             time.sleep(0.05)
 
     def write_heightmap(self, hm) -> None:
+        """``hm`` unless it is the heightmap written last (a step's "before" is the last one's "after").
+        Only the last counts: stamps repeat across runs that restart the clock, and each run's
+        first heightmap must be in the bag for its first Transition."""
         from rclpy.serialization import serialize_message
         from std_msgs.msg import Header
         from vpg_perception.ros_conversions import heightmap_to_msg
-        if hm.stamp_ns in self._written:
+        last = self._last_heightmap
+        if last is not None and (hm is last or (hm.stamp_ns == last.stamp_ns and np.array_equal(hm.height, last.height)
+                                                and np.array_equal(hm.color, last.color))):
             return
         msg = heightmap_to_msg(hm.color, hm.height, hm.resolution, hm.workspace,
                                Header(stamp=_time_msg(hm.stamp_ns), frame_id="base_link"))
         self._write(HEIGHTMAP_TOPIC, serialize_message(msg), hm.stamp_ns)
-        self._written.add(hm.stamp_ns)
+        self._last_heightmap = hm
 
     def write_trace(self, trace, ok: bool = True) -> None:
         """A step's ``TraceSample``s: a PrimitivePhase at each phase change (and "done"/"failed" by

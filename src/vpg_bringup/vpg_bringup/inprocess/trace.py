@@ -38,26 +38,33 @@ class TraceSample:
 def trace_records(steps: Iterable) -> tuple[list, list, list, list]:
     """(phases, contacts, wrenches, transitions) records of ``vpg_executor.contact_check`` from
     ``EpisodeStep``s, as the bag would give them: a phase record at each change, and a closing
-    "done"/"failed" (by ``step.ok``) where the trace has none."""
+    "done"/"failed" (by ``step.ok``) where the trace has none. Each record's ``seq`` is its place
+    in the order ``InProcessRecorder`` writes the steps, so steps of several runs that each
+    restart the clock (an evaluation) are checked run by run, as their bag is."""
     from vpg_executor.contact_check import ContactPair, ContactRecord, PhaseRecord, TransitionRecord, WrenchRecord
     phases, contacts, wrenches, transitions = [], [], [], []
+    seq = 0
     for step in steps:
         trace: Sequence[TraceSample] = getattr(step, "trace", None) or []
         for sample, phase_change in iter_phase_changes(trace, bool(getattr(step, "ok", True))):
             t = sample.time_ns * 1e-9
             if phase_change is not None:
-                phases.append(PhaseRecord(t, int(sample.primitive), phase_change))
+                phases.append(PhaseRecord(t, int(sample.primitive), phase_change, seq))
+                seq += 1
             if phase_change is None or sample.phase == phase_change:
                 contacts.append(ContactRecord(t, [ContactPair(c.body_name, c.robot_link, float(c.normal_force_n))
-                                                  for c in sample.contacts]))
-                wrenches.append(WrenchRecord(t, *(float(v) for v in np.asarray(sample.wrench, dtype=float)[:6])))
+                                                  for c in sample.contacts], seq))
+                wrenches.append(WrenchRecord(t, *(float(v) for v in np.asarray(sample.wrench, dtype=float)[:6]),
+                                             seq=seq + 1))
+                seq += 2
         after = getattr(step, "after", None)
         if trace and after is not None:
             score = getattr(step, "score", None)
             transitions.append(TransitionRecord(after.stamp_ns * 1e-9, int(trace[0].primitive),
                                                 bool(step.grasp_success),
                                                 float(getattr(score, "max_force_n", 0.0) or 0.0),
-                                                bool(getattr(score, "contact_stop", False))))
+                                                bool(getattr(score, "contact_stop", False)), seq))
+            seq += 1
     return phases, contacts, wrenches, transitions
 
 
