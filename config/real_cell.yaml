@@ -69,6 +69,8 @@ executor_node:
     guarded_speed_m_s: 0.03
     guard_start_m: 0.01
     min_hold_depth_m: 0.015
+    # After a guard trips, the arm is back at its last contact-free joints this soon (s).
+    contact_stop_s: 0.024
     require_wrench: true
     # The opening is gripper_open_width_m in "/**".
     gripper_closed_width_m: 0.0

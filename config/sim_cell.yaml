@@ -61,6 +61,9 @@ sim_node:
     joint_state_rate_hz: 50.0
     camera_rate_hz: 10.0
     scene_state_rate_hz: 2.0
+    # /force_torque_sensor_broadcaster/wrench (flange wrench from the contacts, frame tool0) and
+    # /sim/contacts (ground truth), Hz; computed only while someone subscribes.
+    wrench_rate_hz: 125.0
     # Render (about 0.15 s of CPU per frame) even when nobody subscribes to the camera.
     render_without_subscribers: false
     # "config": camera_pose above (straight down); "oblique": the original VPG's 45 degree side view
@@ -115,6 +118,8 @@ executor_node:
     guarded_speed_m_s: 0.05
     guard_start_m: 0.01
     min_hold_depth_m: 0.015
+    # After a guard trips, the arm is back at its last contact-free joints this soon (s).
+    contact_stop_s: 0.008
     require_wrench: true
     # RG2 widths (m): closed, and the width above which a closed grasp holds something (the opening
     # is gripper_open_width_m in "/**").

@@ -57,3 +57,24 @@ def test_pacing_holds_the_real_time_factor():
 def test_negative_real_time_factor_is_refused():
     with pytest.raises(ValueError, match="real_time_factor"):
         RunnerSettings(real_time_factor=-1.0)
+
+
+def test_the_wrench_is_due_at_the_controller_rate_between_240_hz_physics_steps():
+    cell, clock = FakeCell(), FakeClock()
+    cell.time_step_s = 1.0 / 240.0
+    runner = SimRunner(cell, RunnerSettings(real_time_factor=0.0), clock.monotonic, clock.sleep)
+    assert runner.settings.wrench_rate_hz == 125.0
+    stamps = []
+    for _ in range(240 * 2):  # two simulated seconds
+        if runner.tick().wrench:
+            stamps.append(cell.sim_time_s)
+    assert len(stamps) == 250
+    # One sample per 8 ms slot, taken at the first physics step at or after it: never more than a
+    # slot plus a physics step apart, and never two in one step.
+    gaps = [b - a for a, b in zip(stamps, stamps[1:])]
+    assert max(gaps) <= 1.0 / 125.0 + cell.time_step_s + 1e-9 and min(gaps) >= cell.time_step_s - 1e-9
+
+
+def test_non_positive_wrench_rate_is_refused():
+    with pytest.raises(ValueError, match="wrench_rate_hz"):
+        RunnerSettings(wrench_rate_hz=0.0)

@@ -102,6 +102,11 @@ class ExecutorConfig:
     # A grasp descent stopped on contact closes only with the fingertips at least this far below the
     # local top (enough of the object between the pads to hold); higher, it lifts off as a failed grasp.
     min_hold_depth_m: float = 0.015
+    # When a guard trips the arm is sent back to its last joint positions free of contact (a
+    # millimetre or two up at guarded speed), reached this long after the trip: it stops pushing at
+    # once instead of braking along its path into what it touched (a jerk-limited stop from guarded
+    # speed took 130 ms, pressing a neighbour with 55-63 N meanwhile).
+    contact_stop_s: float = 0.008
     # Refuse a guarded motion when no wrench has arrived (a real cell without force sensing would
     # otherwise descend blind).
     require_wrench: bool = True
@@ -134,7 +139,7 @@ class ExecutorConfig:
                      "linear_speed_m_s", "linear_acceleration_m_s2", "push_length_m", "gripper_open_width_m"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
-        for name in ("contact_force_limit_n", "push_force_limit_n", "guard_start_m", "min_hold_depth_m"):
+        for name in ("contact_force_limit_n", "push_force_limit_n", "guard_start_m", "min_hold_depth_m", "contact_stop_s"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.force_filter_samples < 1 or self.guarded_speed_m_s <= 0:

@@ -22,7 +22,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rcl_interfaces.msg import SetParametersResult
 from vpg_interfaces.action import ExecutePrimitive
-from vpg_interfaces.msg import Heightmap, Transition
+from vpg_interfaces.msg import Heightmap, PrimitivePhase, Transition
 from vpg_interfaces.srv import SelectAction
 
 from vpg_perception.cell_config import CellConfig, builtin_cell_parameters
@@ -31,7 +31,7 @@ from .config import ExecutorConfig
 from .recorder import McapRecorder
 from .ros_motion import ControlMsgsBackend, RosTopicBackend
 from .ros_recording import DEFAULT_RECORD_TOPICS, TopicRecorder
-from .step_runner import StepRunner
+from .step_runner import PHASE_TOPIC, StepRunner
 
 # At shutdown: how long a running goal gets to stop the arm and end (it polls every few ms; the
 # rest of the launcher's 5 s grace is for closing the bag).
@@ -58,6 +58,8 @@ class ExecutorNode(Node):
         self.cell = CellConfig.from_parameters(values, source="executor_node parameters")
         self.group = ReentrantCallbackGroup()
         self.transition_pub = self.create_publisher(Transition, "/vpg/transitions", 10)
+        # A dozen phases a primitive, all of them kept for a late reader or a busy recorder.
+        self.phase_pub = self.create_publisher(PrimitivePhase, PHASE_TOPIC, 50)
         self.backend = self.make_backend(values["trajectory_interface"])
         self.recording = None
         if values["record"]:
@@ -66,7 +68,7 @@ class ExecutorNode(Node):
             self.recording = TopicRecorder(self, McapRecorder(path), list(values["record_topics"]), self.group)
             self.get_logger().info(f"recording to {path}")
         self.runner = StepRunner(self, self.backend, self.cell, self.config, self.transition_pub, self.recording,
-                                 values["heightmap_timeout_s"])
+                                 values["heightmap_timeout_s"], self.phase_pub)
         self.create_subscription(Heightmap, "/vpg/heightmap", self.runner.heightmap_callback, 2,
                                  callback_group=self.group)
         self.select_client = self.create_client(SelectAction, "/vpg/select_action", callback_group=self.group)
@@ -109,7 +111,7 @@ class ExecutorNode(Node):
     def diagnostics_callback(self) -> None:
         runner = self.runner
         values = {"steps": runner.steps, "failures": runner.failures, "busy": runner.busy.locked(),
-                  "joint_states": self.backend.has_state()}
+                  "joint_states": self.backend.has_state(), "wrench": self.backend.wrench() is not None}
         if self.recording is not None:
             values["recorder_dropped"] = self.recording.recorder.stats.total_dropped
         status = DiagnosticStatus(level=DiagnosticStatus.OK if runner.last_ok else DiagnosticStatus.WARN, name="executor_node",
@@ -136,6 +138,7 @@ class ExecutorNode(Node):
         self.runner.stopping.set()
         if self.loop_thread is not None:
             self.loop_thread.join(timeout=GOAL_STOP_WAIT_S)
+        self.backend.close()
         if self.recording is not None:
             stats = self.recording.recorder.close()
             # Not the node's logger: after Ctrl-C the context (and its /rosout publisher) is gone.

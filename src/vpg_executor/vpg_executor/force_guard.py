@@ -12,7 +12,14 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-__all__ = ["ForceGuard"]
+__all__ = ["ForceGuard", "FREE_FORCE_N", "is_free"]
+
+# Below this |F| (N) the tool counts as touching nothing: where a contact stop returns the arm to.
+FREE_FORCE_N = 0.5
+
+
+def is_free(wrench: Sequence[float]) -> bool:
+    return float(np.linalg.norm(np.asarray(wrench, dtype=float)[:3])) < FREE_FORCE_N
 
 
 class ForceGuard:

@@ -2,31 +2,58 @@
 OnRobot finger-width controller), for the executor node. Blocking calls run in an action or loop
 thread while the node's MultiThreadedExecutor keeps the /joint_states callbacks flowing.
 
+The wrench of the UR driver's force_torque_sensor_broadcaster (``WRENCH_TOPIC``; sim_node sends
+the same) is kept in order of arrival. A guarded motion (``execute(..., guard=...)``) feeds every
+sample stamped from its start to the guard, once each and in order, from the waiting thread; when
+the guard trips the arm brakes to rest and ``motion.ContactStop`` is raised. The wrench has a
+hidden node and executor thread of its own: rclpy's executors take one message per subscription
+per wake-up, so in the node's busy executor (the recorder, joint states, /clock) a 125 Hz stream
+falls up to its queue's depth behind, and a guard that reads old samples stops late.
+
 Optional adapters for control_msgs actions (FollowJointTrajectory, ParallelGripperCommand) are
 built only where control_msgs is installed; ``control_msgs_available()`` says why not otherwise.
 """
 from __future__ import annotations
 
 import collections
+import dataclasses
 import threading
 import time
 from typing import Callable
 
 import numpy as np
 from builtin_interfaces.msg import Duration
+from geometry_msgs.msg import WrenchStamped
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from trajectory_msgs.msg import JointTrajectoryPoint
 
 from .config import ExecutorConfig
-from .motion import Cancelled, MotionError
+from .force_guard import ForceGuard, is_free
+from .motion import Cancelled, ContactStop, MotionError
 from .trajectory import ExecutionWatch, PlannedTrajectory, plan_stop
 
 TRAJECTORY_TOPIC = "/scaled_joint_trajectory_controller/joint_trajectory"
 GRIPPER_TOPIC = "/onrobot/finger_width_controller/commands"
 JOINT_STATES_TOPIC = "/joint_states"
 GRIPPER_STATES_TOPIC = "/onrobot/joint_states"
+WRENCH_TOPIC = "/force_torque_sensor_broadcaster/wrench"
+# Sensor data QoS: best effort matches a reliable publisher (the UR driver's, sim_node's) and a
+# best-effort one. Deep enough for a second of 125 Hz samples should the process stall.
+WRENCH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=125, reliability=ReliabilityPolicy.BEST_EFFORT,
+                        durability=DurabilityPolicy.VOLATILE)
+# Wrench samples kept for the motion that waits on them (8 s at 125 Hz; it takes them every 4 ms).
+WRENCH_BUFFER = 1000
+# A guarded motion that has fed its guard no sample this long (node clock) after its start is
+# blind (the sensor stopped, or its stamps lag the node clock: use_sim_time differs): stopped.
+WRENCH_SILENCE_S = 1.0
+# After a contact stop the braking trajectory has run its course this long after its end (node
+# clock), also when the contact keeps the arm from its last sample.
+BRAKE_SETTLE_S = 0.1
 
 
 def control_msgs_available() -> tuple[bool, str]:
@@ -54,6 +81,22 @@ def to_msg(trajectory: PlannedTrajectory) -> JointTrajectoryMsg:
         point.time_from_start = Duration(sec=sec, nanosec=nanosec)
         msg.points.append(point)
     return msg
+
+
+@dataclasses.dataclass(frozen=True)
+class WrenchSample:
+    """One wrench message: its arrival number, header stamp (s) and (fx, fy, fz, tx, ty, tz)
+    (N, N m, tool0 axes)."""
+
+    number: int
+    stamp_s: float
+    wrench: np.ndarray
+
+
+def wrench_array(msg: WrenchStamped) -> np.ndarray:
+    """(fx, fy, fz, tx, ty, tz) of a WrenchStamped, N and N m in its frame."""
+    f, t = msg.wrench.force, msg.wrench.torque
+    return np.array([f.x, f.y, f.z, t.x, t.y, t.z], dtype=float)
 
 
 def finger_width(msg: JointState) -> float | None:
@@ -92,6 +135,32 @@ class RosTopicBackend:
                                  callback_group=callback_group)
         node.create_subscription(JointState, GRIPPER_STATES_TOPIC, self.gripper_states_callback, 50,
                                  callback_group=callback_group)
+        self._wrench: np.ndarray | None = None
+        # Joints measured while the latest wrench read free of contact: where a contact stop goes.
+        self._free_q: np.ndarray | None = None
+        # WrenchSamples, numbered in arrival order (one thread runs the callback).
+        self._wrench_samples: collections.deque = collections.deque(maxlen=WRENCH_BUFFER)
+        self._wrench_count = 0
+        # Hidden (leading underscore): `ros2 node list` shows the node it serves, not this helper.
+        self._wrench_node = rclpy.create_node(f"_{node.get_name()}_wrench", context=node.context,
+                                              start_parameter_services=False)
+        self._wrench_node.create_subscription(WrenchStamped, WRENCH_TOPIC, self.wrench_callback, WRENCH_QOS)
+        self._wrench_executor = SingleThreadedExecutor(context=node.context)
+        self._wrench_executor.add_node(self._wrench_node)
+        self._wrench_thread = threading.Thread(target=self._spin_wrench, name="wrench", daemon=True)
+        self._wrench_thread.start()
+
+    def _spin_wrench(self) -> None:
+        try:
+            self._wrench_executor.spin()
+        except (ExternalShutdownException, KeyboardInterrupt):
+            pass
+
+    def close(self) -> None:
+        """Stop the wrench thread and destroy its node (before the ROS context shuts down)."""
+        self._wrench_executor.shutdown(timeout_sec=1.0)
+        self._wrench_thread.join(timeout=1.0)
+        self._wrench_node.destroy_node()
 
     def now_s(self) -> float:
         return self.node.get_clock().now().nanoseconds * 1e-9
@@ -108,6 +177,97 @@ class RosTopicBackend:
             qd = np.zeros(len(q))
         with self._lock:
             self._joints, self._velocities, self._joints_time_s = q, qd, self.now_s()
+
+    def wrench_callback(self, msg: WrenchStamped) -> None:
+        wrench = wrench_array(msg)
+        if not np.isfinite(wrench).all():
+            self.node.get_logger().error(f"{WRENCH_TOPIC}: non-finite wrench {wrench.tolist()} ignored",
+                                         throttle_duration_sec=5.0)
+            return
+        with self._lock:
+            self._wrench = wrench
+            if is_free(wrench) and self._joints is not None:
+                self._free_q = self._joints.copy()
+            self._wrench_count += 1
+            self._wrench_samples.append(WrenchSample(self._wrench_count, msg.header.stamp.sec
+                                                     + msg.header.stamp.nanosec * 1e-9, wrench))
+
+    def wrench(self) -> np.ndarray | None:
+        """The latest wrench (fx, fy, fz, tx, ty, tz), N and N m in tool0 axes; None before any."""
+        with self._lock:
+            return None if self._wrench is None else self._wrench.copy()
+
+    def _check_wrench(self, trajectory: PlannedTrajectory, guard: ForceGuard | None) -> None:
+        """A guard with a limit needs the sensor: refused (MotionError) before anything is sent when
+        no wrench ever came and ``require_wrench`` is set."""
+        if guard is not None and guard.limit_n is not None and self.config.require_wrench and self.wrench() is None:
+            raise MotionError(f"{trajectory.label}: guarded motion refused, no {WRENCH_TOPIC} received yet (is the "
+                              "UR driver's force_torque_sensor_broadcaster, or sim_node, running?); nothing was "
+                              "sent (require_wrench: true)")
+
+    def _wrench_cursor(self) -> int:
+        with self._lock:
+            return self._wrench_count
+
+    def _feed(self, guard: ForceGuard | None, start_s: float, cursor: int) -> tuple[bool, int]:
+        """Feed ``guard`` the samples after number ``cursor`` stamped at or after ``start_s``, in
+        order; (tripped, the last number taken)."""
+        if guard is None:
+            return False, cursor
+        with self._lock:
+            fresh = self._wrench_count - cursor
+            samples = list(self._wrench_samples)[-fresh:] if fresh > 0 else []
+        if fresh > len(samples):
+            self.node.get_logger().warning(f"{fresh - len(samples)} {WRENCH_TOPIC} samples went unchecked "
+                                           "(the executor fell behind)", throttle_duration_sec=5.0)
+        tripped = guard.tripped
+        for sample in samples:
+            cursor = sample.number
+            if sample.stamp_s >= start_s:
+                tripped = guard.update(sample.wrench) or tripped
+        return tripped, cursor
+
+    def _blind(self, guard: ForceGuard | None, start_s: float) -> bool:
+        return (guard is not None and guard.limit_n is not None and self.config.require_wrench
+                and guard.samples == 0 and self.now_s() - start_s > WRENCH_SILENCE_S)
+
+    def _blind_error(self, trajectory: PlannedTrajectory, start_s: float) -> MotionError:
+        with self._lock:
+            latest = self._wrench_samples[-1].stamp_s if self._wrench_samples else None
+        seen = "none arrived" if latest is None else f"the latest is stamped {latest:.3f} s"
+        return MotionError(f"{trajectory.label}: guarded motion stopped, no {WRENCH_TOPIC} sample stamped after its "
+                           f"start ({start_s:.3f} s node time) within {WRENCH_SILENCE_S} s; {seen} (the sensor "
+                           "stopped, or its clock is not the node's: check use_sim_time); arm stopped")
+
+    def _hold_free(self) -> None:
+        """Replace the running trajectory by one point: the joints last measured free of contact,
+        reached ``contact_stop_s`` from now (the arm stops pushing at once; a jerk-limited brake
+        from guarded speed took 130 ms and pressed a neighbour with 55-63 N meanwhile)."""
+        with self._lock:
+            q = self._free_q.copy() if self._free_q is not None else None
+        if q is None:
+            self._stop()
+            return
+        msg = JointTrajectoryMsg()
+        msg.joint_names = list(self.config.joint_names)
+        sec, nanosec = divmod(int(round(self.config.contact_stop_s * 1e9)), 1_000_000_000)
+        msg.points.append(JointTrajectoryPoint(positions=q.tolist(), velocities=[0.0] * len(q),
+                                               time_from_start=Duration(sec=sec, nanosec=nanosec)))
+        self.trajectory_pub.publish(msg)
+
+    def _brake_on_contact(self, trajectory: PlannedTrajectory, guard: ForceGuard, start_s: float,
+                          cursor: int) -> ContactStop:
+        """Back to the last contact-free joints (``_hold_free``), feeding ``guard`` meanwhile (the
+        largest force may come while stopping); the ContactStop to raise."""
+        self._hold_free()
+        settled_s = self.now_s() + self.config.contact_stop_s + BRAKE_SETTLE_S
+        wall_deadline = time.monotonic() + 5.0
+        while time.monotonic() < wall_deadline and self.now_s() < settled_s:
+            _, cursor = self._feed(guard, start_s, cursor)
+            time.sleep(0.004)
+        _, cursor = self._feed(guard, start_s, cursor)
+        return ContactStop(f"{trajectory.label} stopped on contact: {guard.filtered_n:.1f} N > {guard.limit_n:.1f} N "
+                           f"(largest {guard.max_force_n:.1f} N); arm back where it was free", guard)
 
     def gripper_states_callback(self, msg: JointState) -> None:
         width = finger_width(msg)
@@ -127,23 +287,35 @@ class RosTopicBackend:
                 raise MotionError(f"no {JOINT_STATES_TOPIC} received yet; is the robot driver (or sim_node) running?")
             return self._joints.copy()
 
-    def _stop(self) -> None:
-        """Replace the running trajectory by a jerk-limited braking one from the measured state."""
+    def _stop(self) -> PlannedTrajectory:
+        """Replace the running trajectory by a jerk-limited braking one from the measured state
+        (returned; it is sent at once, the arm brakes on its own)."""
         q = self.joint_positions()
         with self._lock:
             qd = self._velocities.copy()
-        self.trajectory_pub.publish(to_msg(plan_stop(q, qd, self.config.limits, self.config.joint_names,
-                                                     self.config.sample_period_s)))
+        stop = plan_stop(q, qd, self.config.limits, self.config.joint_names, self.config.sample_period_s)
+        self.trajectory_pub.publish(to_msg(stop))
+        return stop
 
-    def execute(self, trajectory: PlannedTrajectory, should_stop: Callable[[], bool]) -> None:
+    def execute(self, trajectory: PlannedTrajectory, should_stop: Callable[[], bool],
+                guard: ForceGuard | None = None) -> None:
+        self._check_wrench(trajectory, guard)
+        cursor = self._wrench_cursor()
+        start_s = self.now_s()
         self.trajectory_pub.publish(to_msg(trajectory))
-        watch = ExecutionWatch(trajectory, self.now_s(), self.config.goal_tolerance_rad,
+        watch = ExecutionWatch(trajectory, start_s, self.config.goal_tolerance_rad,
                                self.config.goal_time_tolerance_s)
         wall_deadline = time.monotonic() + 3.0 * (trajectory.duration_s + self.config.goal_time_tolerance_s) + 10.0
         while True:
             if should_stop():
                 self._stop()
                 raise Cancelled(f"cancelled during {trajectory.label}; arm stopped")
+            tripped, cursor = self._feed(guard, start_s, cursor)
+            if tripped:
+                raise self._brake_on_contact(trajectory, guard, start_s, cursor)
+            if self._blind(guard, start_s):
+                self._stop()
+                raise self._blind_error(trajectory, start_s)
             with self._lock:
                 q = None if self._joints is None else self._joints.copy()
             status = watch.update(self.now_s(), q)
@@ -208,23 +380,42 @@ class ControlMsgsBackend(RosTopicBackend):
         self._follow = LockedActionClient(node, FollowJointTrajectory, trajectory_action, callback_group=callback_group)
         self._gripper = LockedActionClient(node, ParallelGripperCommand, gripper_action, callback_group=callback_group)
 
-    def _wait(self, future, timeout_s: float, should_stop: Callable[[], bool]):
+    def _wait(self, future, timeout_s: float, should_stop: Callable[[], bool], poll: Callable[[], bool] | None = None):
+        """The future's result, or None on ``should_stop()``, ``poll()`` true or the time-out."""
         deadline = time.monotonic() + timeout_s
         while not future.done():
-            if should_stop() or time.monotonic() > deadline:
+            if should_stop() or time.monotonic() > deadline or (poll is not None and poll()):
                 return None
             time.sleep(0.005)
         return future.result()
 
-    def execute(self, trajectory: PlannedTrajectory, should_stop: Callable[[], bool]) -> None:
+    def execute(self, trajectory: PlannedTrajectory, should_stop: Callable[[], bool],
+                guard: ForceGuard | None = None) -> None:
         if not self._follow.wait_for_server(timeout_sec=2.0):
             raise MotionError("FollowJointTrajectory server not found; is the UR driver running?")
+        self._check_wrench(trajectory, guard)
+        feed = {"cursor": self._wrench_cursor(), "tripped": False}
+        start_s = self.now_s()
+
+        def contact() -> bool:
+            feed["tripped"], feed["cursor"] = self._feed(guard, start_s, feed["cursor"])
+            feed["blind"] = self._blind(guard, start_s)
+            return feed["tripped"] or feed["blind"]
+
         goal = self._follow_type.Goal(trajectory=to_msg(trajectory))
         handle = self._wait(self._follow.send_goal_async(goal), 5.0, should_stop)
         if handle is None or not handle.accepted:
             raise MotionError(f"the driver did not accept the {trajectory.label} trajectory")
         limit = 3.0 * (trajectory.duration_s + self.config.goal_time_tolerance_s) + 10.0
-        result = self._wait(handle.get_result_async(), limit, should_stop)
+        result = self._wait(handle.get_result_async(), limit, should_stop, contact)
+        if feed["tripped"]:
+            # The driver's goal first, so that it does not fight the braking trajectory.
+            handle.cancel_goal_async()
+            raise self._brake_on_contact(trajectory, guard, start_s, feed["cursor"])
+        if feed.get("blind"):
+            handle.cancel_goal_async()
+            self._stop()
+            raise self._blind_error(trajectory, start_s)
         if result is None:
             handle.cancel_goal_async()
             if should_stop():

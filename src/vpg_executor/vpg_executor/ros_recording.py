@@ -13,6 +13,7 @@ DEFAULT_RECORD_TOPICS = [
     "/camera/camera/color/camera_info", "/vpg/heightmap", "/joint_states", "/onrobot/joint_states",
     "/scaled_joint_trajectory_controller/joint_trajectory", "/onrobot/finger_width_controller/commands",
     "/vpg/transitions", "/vpg/executed_action", "/force_torque_sensor_broadcaster/wrench", "/vpg/executor_phase",
+    "/sim/contacts",
 ]
 # Written by the executor itself rather than subscribed (the goal of each /vpg/execute call).
 EXECUTED_ACTION_TOPIC = "/vpg/executed_action"

@@ -10,13 +10,11 @@ from typing import Callable
 import numpy as np
 
 from .config import ExecutorConfig
-from .force_guard import ForceGuard
+from .force_guard import ForceGuard, is_free
 from .motion import Cancelled, ContactStop, MotionError
 from .trajectory import ExecutionWatch, PlannedTrajectory, plan_stop
 
 LOG = logging.getLogger(__name__)
-# Below this |F| (N) the arm counts as touching nothing: where a guarded stop goes back to.
-FREE_FORCE_N = 0.5
 
 
 class SimCellBackend:
@@ -44,7 +42,7 @@ class SimCellBackend:
         wrench = self.wrench()
         if self.on_sample is not None:
             self.on_sample(self.cell.sim_time_s, wrench)
-        if float(np.linalg.norm(wrench[:3])) < FREE_FORCE_N:
+        if is_free(wrench):
             self._free_q = self.joint_positions()
         return guard is not None and guard.update(wrench)
 
@@ -68,7 +66,7 @@ class SimCellBackend:
         stops pushing at once instead of braking along its path into what it touched, and does not
         rest its weight on it."""
         q = self._free_q if self._free_q is not None else self.joint_positions()
-        self.cell.start_trajectory([self.config.sample_period_s], q[None, :], np.zeros((1, q.size)))
+        self.cell.start_trajectory([self.config.contact_stop_s], q[None, :], np.zeros((1, q.size)))
         for _ in range(max(1, int(round(0.1 / (self._check_steps * self.cell.time_step_s))))):
             self.cell.step(self._check_steps)
             self._sample(guard)

@@ -3,8 +3,10 @@
 anything waits, moves or is recorded), waits for the heightmap before, runs ``step.execute_step``
 (the executor's rules, shared with the in-process cell), waits for the heightmap after (the first
 whose source stamp is later than the end of the motion, arm at home) and publishes the
-Transition; plus the autonomous loop. ``stopping`` (set when the node shuts down) ends every wait
-and motion at once. Not a Node: it is handed the node's entities so the node file stays thin."""
+Transition (with the primitive's largest flange force and whether contact stopped it); plus the
+autonomous loop. Every phase the primitive enters goes out on /vpg/executor_phase (goals and
+autonomous steps alike), then "done" or "failed" when the step ends. ``stopping`` (set when the
+node shuts down) ends every wait and motion at once. Not a Node: it is handed the node's entities so the node file stays thin."""
 from __future__ import annotations
 
 import collections
@@ -14,7 +16,7 @@ import time
 
 from builtin_interfaces.msg import Time
 from vpg_interfaces.action import ExecutePrimitive
-from vpg_interfaces.msg import Action, Transition
+from vpg_interfaces.msg import Action, PrimitivePhase, Transition
 from vpg_interfaces.srv import SelectAction
 
 from vpg_perception.cell_config import CellConfig
@@ -26,6 +28,9 @@ from .motion import Arm, Cancelled
 from .step import InvalidRequest, PrimitiveRequest, StepResult, execute_step, validate_request
 
 SHUTTING_DOWN = "executor_node is shutting down"
+PHASE_TOPIC = "/vpg/executor_phase"
+# At shutdown, how long the node keeps spinning after the running goal ended (its result must go out).
+RESULT_GRACE_S = 0.3
 
 
 # Heightmaps kept by stamp (3.2 s of a 10 Hz camera): the one an action was chosen on is among
@@ -45,11 +50,15 @@ class GoalOutcome:
     change_detected: bool = False
     reward: float = 0.0
     cancelled: bool = False
+    # Largest filtered flange force of the primitive (N; also when it failed), and whether a
+    # guarded motion stopped on contact.
+    max_force_n: float = 0.0
+    contact_stop: bool = False
 
     @classmethod
     def of(cls, result: StepResult, note: str = "") -> "GoalOutcome":
         return cls(result.ok, result.message + note, result.grasp_success, result.gripper_width_m,
-                   result.change_detected, result.reward, result.cancelled)
+                   result.change_detected, result.reward, result.cancelled, result.max_force_n, result.contact_stop)
 
 
 def request_of(action: Action) -> PrimitiveRequest:
@@ -71,9 +80,12 @@ def _time_msg(ns: int) -> Time:
 
 
 class StepRunner:
+    """``phase_pub``: a PrimitivePhase publisher (``PHASE_TOPIC``), or None for none."""
+
     def __init__(self, node, backend, cell: CellConfig, config: ExecutorConfig, transition_pub, recording,
-                 heightmap_timeout_s: float):
+                 heightmap_timeout_s: float, phase_pub=None):
         self.node = node
+        self.phase_pub = phase_pub
         self.backend = backend
         self.cell = cell
         self.config = config
@@ -134,12 +146,29 @@ class StepRunner:
         if self.busy.locked():
             self.log.error(f"the running primitive did not stop within {timeout_s} s")
             return False
-        for _ in range(10):  # the ended goal's result is sent from the node's executor
+        # The ended goal's result goes out from the node's executor, as a task queued behind the
+        # sensor callbacks (the wrench alone comes at 125 Hz), and must reach the client before
+        # the process exits: a short spell of spinning, not a count of spins.
+        until = time.monotonic() + RESULT_GRACE_S
+        while time.monotonic() < until:
             spin_once()
         return True
 
+    def publish_phase(self, action: Action, phase: str) -> None:
+        if self.phase_pub is None:
+            return
+        msg = PrimitivePhase(primitive=action.primitive, phase=phase)
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        msg.header.frame_id = "base_link"
+        self.phase_pub.publish(msg)
+
     def run_step(self, action: Action, on_phase, should_stop) -> GoalOutcome:
-        outcome = self._run_step(action, on_phase, should_stop)
+        def phase(name: str) -> None:
+            self.publish_phase(action, name)
+            on_phase(name)
+
+        outcome = self._run_step(action, phase, should_stop)
+        self.publish_phase(action, "done" if outcome.success else "failed")
         self.steps += 1
         self.failures += 0 if outcome.success else 1
         self.last_message, self.last_ok = outcome.message, outcome.success
@@ -186,6 +215,7 @@ class StepRunner:
         after_msg = after_msgs[0]
         msg = Transition(action=action, reward=result.reward, grasp_success=result.grasp_success,
                          change_detected=result.change_detected, gripper_width=result.gripper_width_m,
+                         max_force=result.max_force_n, contact_stop=result.contact_stop,
                          heightmap_before_stamp=before_msg.header.stamp,
                          heightmap_after_stamp=after_msg.header.stamp if after_msg is not None else _time_msg(0))
         msg.header.stamp = self.node.get_clock().now().to_msg()
@@ -193,7 +223,8 @@ class StepRunner:
         self.transition_pub.publish(msg)
         note = "" if after_msg is not None else f"; no heightmap after the motion within {self.heightmap_timeout_s} s"
         self.log.info(f"{result.request.primitive.label}: reward {result.reward}, grasp {result.grasp_success}, "
-                      f"{result.score.changed_cells} cells changed{note}")
+                      f"{result.score.changed_cells} cells changed, largest force {result.max_force_n:.1f} N"
+                      + (", stopped on contact" if result.contact_stop else "") + note)
         return GoalOutcome.of(result, note)
 
     def execute_goal(self, goal_handle):
@@ -215,6 +246,7 @@ class StepRunner:
             result.success, result.message = outcome.success, outcome.message
             result.grasp_success, result.gripper_width = outcome.grasp_success, outcome.gripper_width_m
             result.change_detected, result.reward = outcome.change_detected, outcome.reward
+            result.max_force, result.contact_stop = outcome.max_force_n, outcome.contact_stop
             if outcome.cancelled and goal_handle.is_cancel_requested:
                 goal_handle.canceled()
             elif outcome.success:

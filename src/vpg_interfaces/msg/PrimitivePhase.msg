@@ -3,5 +3,6 @@
 std_msgs/Header header
 # Action.PUSH or Action.GRASP.
 uint8 primitive
-# approach, open, descend, close, lift, drop, push, retreat, recover, done, failed.
+# approach, open, descend, close, lift, drop, push, retreat, recover, observe (waiting for the
+# heightmap after the motion), done, failed.
 string phase

@@ -18,6 +18,8 @@ NODE_DEFAULTS = {
     "joint_state_rate_hz": 50.0,
     "camera_rate_hz": 10.0,
     "scene_state_rate_hz": 2.0,
+    # /force_torque_sensor_broadcaster/wrench and /sim/contacts (the UR controller's 125 Hz).
+    "wrench_rate_hz": 125.0,
     "render_without_subscribers": False,
     "camera_view": "config",
     "default_num_objects": 10,

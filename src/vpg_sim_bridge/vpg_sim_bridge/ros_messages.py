@@ -4,16 +4,18 @@ from __future__ import annotations
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Pose
+from geometry_msgs.msg import Pose, WrenchStamped
 from sensor_msgs.msg import CameraInfo, JointState
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory
 
-from vpg_interfaces.msg import ObjectState, SceneState
+from vpg_interfaces.msg import ContactState, ObjectState, SceneState
 from vpg_perception.cell_config import CameraModel
 from vpg_sim_bridge.trajectory_follower import TrajectoryRejected, reorder_to
 
 OPTICAL_FRAME = "camera_color_optical_frame"
+# The frame the UR driver's force_torque_sensor_broadcaster stamps its wrench in (the flange).
+WRENCH_FRAME = "tool0"
 
 
 def sim_time_msg(sim_time_s: float) -> Time:
@@ -72,6 +74,22 @@ def scene_state(stamp: Time, states, count: int) -> SceneState:
         msg.objects.append(ObjectState(name=s.name, mesh=s.mesh, color=[float(c) for c in s.color_rgb],
                                        pose=pose, in_workspace=bool(s.in_workspace)))
     return msg
+
+
+def wrench_stamped(stamp: Time, wrench) -> WrenchStamped:
+    """(fx, fy, fz, tx, ty, tz), N and N m in tool0 axes -> WrenchStamped in ``tool0``."""
+    fx, fy, fz, tx, ty, tz = (float(v) for v in wrench)
+    msg = WrenchStamped(header=header(stamp, WRENCH_FRAME))
+    force, torque = msg.wrench.force, msg.wrench.torque
+    force.x, force.y, force.z, torque.x, torque.y, torque.z = fx, fy, fz, tx, ty, tz
+    return msg
+
+
+def contact_state(stamp: Time, samples) -> ContactState:
+    """``vpg_sim_bridge.contacts.ContactSample``s -> ContactState, one entry per (link, body) pair."""
+    return ContactState(header=header(stamp, "base_link"), body_names=[s.body_name for s in samples],
+                        robot_links=[s.robot_link for s in samples],
+                        normal_force=[float(s.normal_force_n) for s in samples])
 
 
 def diagnostics(stamp: Time, name: str, values: dict) -> DiagnosticArray:

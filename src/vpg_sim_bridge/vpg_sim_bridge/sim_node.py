@@ -9,6 +9,12 @@ count up to ``max_objects``, seed, the test-case file under the test-case roots,
 line by line); a refusal answers at once and the scene stays as it was. Only a good request goes
 to the main thread, and the answer comes within ``reset_timeout_s``.
 
+Contact: at ``wrench_rate_hz`` of simulated time (the UR controller's 125 Hz) the wrench on the
+robot goes out on /force_torque_sensor_broadcaster/wrench as the UR driver's broadcaster sends it
+(geometry_msgs/WrenchStamped in ``tool0``, reliable, keep last 10: ros2_control's
+SystemDefaultsQoS), and the ground-truth contact list on /sim/contacts (reliable, keep last 100, so
+a recorder misses none). Each is computed only while someone subscribes to it.
+
 Shutdown (SIGINT, SIGTERM): the loop stops, then the camera thread, then the executor, and only then
 is the ROS context shut down, so nothing publishes on a dead context.
 """
@@ -22,18 +28,20 @@ import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
-from vpg_interfaces.msg import SceneState
+from vpg_interfaces.msg import ContactState, SceneState
 from vpg_interfaces.srv import ResetScene
 from vpg_perception.calibration_target import target_from_parameters
 from vpg_perception.cell_config import CellConfig
@@ -45,6 +53,17 @@ from vpg_sim_bridge.node_params import NODE_DEFAULTS, TEST_CASE_ROOTS, TRUE_CAME
 from vpg_sim_bridge.scenes import ScenePlan
 from vpg_sim_bridge.sim_runner import RunnerSettings, SimRunner
 from vpg_sim_bridge.test_cases import shipped_test_case_roots
+
+WRENCH_TOPIC = "/force_torque_sensor_broadcaster/wrench"
+CONTACTS_TOPIC = "/sim/contacts"
+# As the UR driver's force_torque_sensor_broadcaster (ros2_control, rclcpp::SystemDefaultsQoS):
+# reliable, volatile, keep last 10; a best-effort subscriber (the executor's) matches it too.
+WRENCH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+# Ground truth for checks after the fact: deep enough that a recorder that falls behind loses none.
+CONTACTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+# sim_node's own parameters beyond NODE_DEFAULTS (config/sim_cell.yaml's sim_node section).
 
 
 class QueuedReset:
@@ -102,7 +121,8 @@ class SimNode(Node):
     def __init__(self):
         super().__init__("sim_node")
         shared = {name: self.declare_parameter(name, default).value for name, default in shared_defaults().items()}
-        value = {name: self.declare_parameter(name, default).value for name, default in NODE_DEFAULTS.items()}
+        value = {name: self.declare_parameter(name, default).value
+                 for name, default in NODE_DEFAULTS.items()}
         if value["camera_view"] == "oblique":
             shared["camera_pose"] = oblique_camera_pose()
         elif value["camera_view"] != "config":
@@ -131,13 +151,15 @@ class SimNode(Node):
         self.stopping = threading.Event()
         self.runner = SimRunner(self.cell, RunnerSettings(
             value["real_time_factor"], value["clock_rate_hz"], value["joint_state_rate_hz"],
-            value["camera_rate_hz"], value["scene_state_rate_hz"]))
+            value["camera_rate_hz"], value["scene_state_rate_hz"], value["wrench_rate_hz"]))
         self.commands: queue.SimpleQueue = queue.SimpleQueue()
         self.clock_pub = self.create_publisher(Clock, "/clock", 10)
         self.joint_pub = self.create_publisher(JointState, "/joint_states", 10)
         self.finger_pub = self.create_publisher(JointState, "/onrobot/joint_states", 10)
         self.scene_pub = self.create_publisher(SceneState, "/sim/scene_state", 10)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.wrench_pub = self.create_publisher(WrenchStamped, WRENCH_TOPIC, WRENCH_QOS)
+        self.contacts_pub = self.create_publisher(ContactState, CONTACTS_TOPIC, CONTACTS_QOS)
         self.camera = CameraStream(self, self.cell.camera, self.cell.render_settings,
                                    bool(value["render_without_subscribers"]))
         self.create_subscription(JointTrajectory, "/scaled_joint_trajectory_controller/joint_trajectory",
@@ -226,9 +248,19 @@ class SimNode(Node):
                 self.diagnostics_pub.publish(conv.diagnostics(stamp, self.get_name(), {
                     "sim_time_s": f"{self.cell.sim_time_s:.3f}", "real_time_factor": f"{self.runner.measured_factor():.2f}",
                     "frames_published": self.camera.published, "frames_skipped": self.camera.skipped}))
+            if due.wrench:
+                self.publish_contact(stamp)
             if due.camera and self.camera.wanted():
                 self.camera.offer(stamp, self.cell.visual_snapshot())
             self.runner.pace()
+
+    def publish_contact(self, stamp) -> None:
+        """The wrench and the contact list at the current physics state, each only while subscribed
+        (a reading costs a PyBullet contact query; the loop has 4 ms a step)."""
+        if self.wrench_pub.get_subscription_count():
+            self.wrench_pub.publish(conv.wrench_stamped(stamp, self.cell.wrench()))
+        if self.contacts_pub.get_subscription_count():
+            self.contacts_pub.publish(conv.contact_state(stamp, self.cell.contacts()))
 
 
 def _spin(executor) -> None:

@@ -20,11 +20,15 @@ class RunnerSettings:
     joint_state_rate_hz: float = 50.0
     camera_rate_hz: float = 10.0
     scene_state_rate_hz: float = 2.0
+    # The UR controller's 125 Hz (its force_torque_sensor_broadcaster runs in that loop); the
+    # wrench and /sim/contacts share it.
+    wrench_rate_hz: float = 125.0
 
     def __post_init__(self):
         if self.real_time_factor < 0:
             raise ValueError(f"real_time_factor must be >= 0 (0 = unlimited), got {self.real_time_factor}")
-        for name in ("clock_rate_hz", "joint_state_rate_hz", "camera_rate_hz", "scene_state_rate_hz"):
+        for name in ("clock_rate_hz", "joint_state_rate_hz", "camera_rate_hz", "scene_state_rate_hz",
+                     "wrench_rate_hz"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
 
@@ -37,6 +41,7 @@ class DueOutputs:
     joint_states: bool = False
     camera: bool = False
     scene_state: bool = False
+    wrench: bool = False
 
 
 class _Schedule:
@@ -61,7 +66,7 @@ class SimRunner:
         self._monotonic, self._sleep = monotonic, sleep
         now = cell.sim_time_s
         self._schedules = {name: _Schedule(getattr(settings, f"{name}_rate_hz"), now)
-                           for name in ("clock", "joint_state", "camera", "scene_state")}
+                           for name in ("clock", "joint_state", "camera", "scene_state", "wrench")}
         self.resync()
 
     def set_real_time_factor(self, factor: float) -> None:
@@ -86,7 +91,8 @@ class SimRunner:
         return DueOutputs(clock=self._schedules["clock"].due(now),
                           joint_states=self._schedules["joint_state"].due(now),
                           camera=self._schedules["camera"].due(now),
-                          scene_state=self._schedules["scene_state"].due(now))
+                          scene_state=self._schedules["scene_state"].due(now),
+                          wrench=self._schedules["wrench"].due(now))
 
     def pace(self) -> None:
         """Sleep while simulated time is ahead of wall time x real_time_factor."""

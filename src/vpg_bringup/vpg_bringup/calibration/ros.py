@@ -124,5 +124,7 @@ class SpinningNode:
         self._stop.set()
         self.thread.join(timeout=2.0)
         self.executor.shutdown()
+        # The backend's wrench subscription spins a node of its own: stopped before the context.
+        self.node.backend.close()
         self.node.destroy_node()
         rclpy.try_shutdown()
