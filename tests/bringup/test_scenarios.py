@@ -88,7 +88,7 @@ def test_help_texts_say_what_the_scenario_options_do(capsys):
         evaluate_cli.main(["--help"])
     text = " ".join(capsys.readouterr().out.split())
     for phrase in ("packed = a packed scene generated from each run's seed", "packed-cases = one scenario per shipped",
-                   "with --inprocess /vpg/heightmap and /vpg/transitions"):
+                   "with --inprocess /vpg/heightmap, the wrench, /sim/contacts"):
         assert phrase in text
     with pytest.raises(SystemExit):
         train_cli.main(["--help"])
