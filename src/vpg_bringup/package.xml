@@ -9,6 +9,7 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>vpg_interfaces</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>vpg_perception</exec_depend>
   <exec_depend>vpg_policy</exec_depend>
   <exec_depend>vpg_executor</exec_depend>

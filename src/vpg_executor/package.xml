@@ -9,6 +9,7 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>vpg_interfaces</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>vpg_perception</exec_depend>
   <!-- the PyBullet motion backend (sim_motion.py) -->
   <exec_depend>vpg_sim_bridge</exec_depend>

@@ -15,7 +15,9 @@ CELL = load_cell_config()
 @pytest.mark.slow
 @pytest.mark.timeout(900)  # 27 s at load 4 on the 2-core VM (passive OpenMP waits: vpg_policy imported before torch)
 def test_trainer_learns_to_grasp_the_block_not_the_table():
-    trainer = Trainer(PolicyConfig())
+    # The mask of the 2026-12-15 default (2 cm round the block): this is about the learner, and a
+    # wider mask (the 5 cm default, for pushes) only leaves more table cells to unlearn.
+    trainer = Trainer(PolicyConfig(mask_dilation_m=0.02))
     kwargs = dict(workspace=CELL.workspace, resolution_m=CELL.heightmap_resolution, eval_scenes=10, decoy=True)
     untrained = grasp_learning_run(trainer, 0, **kwargs)
     curve = grasp_learning_run(trainer, 80, mask_probability=0.5, **kwargs)
