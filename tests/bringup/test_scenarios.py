@@ -123,9 +123,26 @@ def test_training_scenes_default_to_random_drops_and_packed_means_every_episode(
     for k in range(20):
         assert training.episode_scene(run_of("random", objects=3), k) == training.EpisodeScene("random", 3, "", 7 + k)
         assert training.episode_scene(run_of("packed"), k) == training.EpisodeScene("packed", 0, "packed", 7 + k)
-    assert training.scenario_summary(run_of("random")) == {"scenario": "random", "packed_fraction": 0.0}
-    assert training.scenario_summary(run_of("packed")) == {"scenario": "packed", "packed_fraction": 1.0}
-    assert training.scenario_summary(run_of("mixed", 0.25)) == {"scenario": "mixed", "packed_fraction": 0.25}
+    assert training.scenario_summary(run_of("random")) == {"scenario": "random", "packed_fraction": 0.0,
+                                                           "packed_requests": ["packed"]}
+    assert training.scenario_summary(run_of("packed")) == {"scenario": "packed", "packed_fraction": 1.0,
+                                                           "packed_requests": ["packed"]}
+    assert training.scenario_summary(run_of("mixed", 0.25)) == {"scenario": "mixed", "packed_fraction": 0.25,
+                                                                "packed_requests": ["packed"]}
+
+
+def test_packed_episodes_draw_their_request_without_moving_the_packed_random_draw():
+    one = training.TrainingRun(10, 10, 3, scenario="mixed", packed_fraction=0.5)
+    two = training.TrainingRun(10, 10, 3, scenario="mixed", packed_fraction=0.5,
+                               packed_requests=("packed", "packed:locked_grid"))
+    first, second = ([training.episode_scene(run, k) for k in range(60)] for run in (one, two))
+    assert [s.kind for s in first] == [s.kind for s in second]
+    assert {s.test_case for s in first if s.kind == "packed"} == {"packed"}
+    assert {s.test_case for s in second if s.kind == "packed"} == {"packed", "packed:locked_grid"}
+    # Resume-safe: episode k's request depends on the seed and k alone.
+    assert [training.episode_scene(two, k) for k in range(30, 60)] == second[30:]
+    with pytest.raises(ValueError, match="packed:<family>"):
+        training.TrainingRun(10, 10, 3, scenario="mixed", packed_requests=("packed:no_such_family",))
     with pytest.raises(ValueError, match="scenario must be one of random, packed, mixed"):
         run_of("sometimes")
 

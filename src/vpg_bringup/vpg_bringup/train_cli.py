@@ -36,6 +36,10 @@ def build_parser() -> argparse.ArgumentParser:
                              "seed --seed + episode); mixed = each episode packed with probability "
                              "--packed-fraction, else a random drop (drawn from --seed, so a resumed run gets "
                              "the same scenes)")
+    parser.add_argument("--packed-scene", action="append", metavar="REQUEST",
+                        help="--scenario packed/mixed: the scene request of a packed episode, repeatable (each "
+                             "packed episode draws one, seeded): packed (the generator's family draw, default) "
+                             "or packed:<family>, e.g. packed:locked_grid (blocks no grasp can start)")
     parser.add_argument("--packed-fraction", type=fraction, metavar="F",
                         help=f"--scenario mixed: share of packed episodes, between 0 and 1 exclusive "
                              f"(default {training.DEFAULT_PACKED_FRACTION})")
@@ -166,8 +170,14 @@ def main(argv: list[str] | None = None) -> int:
     log_path = args.out / "train_log.jsonl"
     packed_fraction = (args.packed_fraction if args.packed_fraction is not None
                        else training.DEFAULT_PACKED_FRACTION)
-    run = training.TrainingRun(args.iterations, args.objects, args.seed, checkpoint_every=args.checkpoint_every,
-                               minutes=args.minutes, scenario=args.scenario, packed_fraction=packed_fraction)
+    if args.packed_scene and args.scenario == training.RANDOM:
+        parser.error("--packed-scene applies to --scenario packed or mixed")
+    try:
+        run = training.TrainingRun(args.iterations, args.objects, args.seed, checkpoint_every=args.checkpoint_every,
+                                   minutes=args.minutes, scenario=args.scenario, packed_fraction=packed_fraction,
+                                   packed_requests=tuple(args.packed_scene or ("packed",)))
+    except ValueError as error:
+        parser.error(str(error))
     backend = inprocess_backend if args.inprocess else graph_backend
     reason = ""
     try:

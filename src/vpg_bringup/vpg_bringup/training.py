@@ -51,6 +51,7 @@ class TrainLogRow:
     td_loss: float = math.nan
     label: float = math.nan
     scenario: str = RANDOM  # the episode's scene: RANDOM or PACKED
+    scene: str = ""  # a packed episode's request ("packed", "packed:<family>"); "" for a random drop
 
 
 def read_log(path: pathlib.Path) -> list[dict]:
@@ -138,12 +139,26 @@ class TrainingRun:
     minutes: Optional[float] = None
     scenario: str = RANDOM
     packed_fraction: float = DEFAULT_PACKED_FRACTION
+    # The scene requests a packed episode draws from (one per episode, seeded): "packed" (the
+    # generator's own family draw) and/or "packed:<family>".
+    packed_requests: tuple[str, ...] = ("packed",)
 
     def __post_init__(self):
+        from vpg_sim_bridge.scenes import is_packed_request
         if self.scenario not in TRAINING_SCENARIOS:
             raise ValueError(f"scenario must be one of {', '.join(TRAINING_SCENARIOS)}, got {self.scenario!r}")
         if not 0.0 <= self.packed_fraction <= 1.0:
             raise ValueError(f"packed_fraction must be in 0..1, got {self.packed_fraction}")
+        bad = [r for r in self.packed_requests if not is_packed_request(r) or not _known_family(r)]
+        if not self.packed_requests or bad:
+            from vpg_sim_bridge.packed_scenes import FAMILIES
+            raise ValueError(f"packed scene requests must be 'packed' or 'packed:<family>' with a family of "
+                             f"{', '.join(FAMILIES)}; got {list(self.packed_requests) if not bad else bad}")
+
+
+def _known_family(request: str) -> bool:
+    from vpg_sim_bridge.packed_scenes import FAMILIES
+    return ":" not in request or request.split(":", 1)[1] in FAMILIES
 
 
 @dataclasses.dataclass(frozen=True)
@@ -170,14 +185,18 @@ def episode_scene(run: TrainingRun, episode: int) -> EpisodeScene:
     else:
         packed = run.scenario == PACKED
     if packed:
-        return EpisodeScene(PACKED, 0, "packed", seed)
+        requests = run.packed_requests
+        # Its own stream (seed, 1), so that adding requests leaves the packed/random draw alone.
+        k = int(np.random.default_rng([run.seed, 1]).integers(len(requests), size=episode + 1)[episode])
+        return EpisodeScene(PACKED, 0, requests[k] if len(requests) > 1 else requests[0], seed)
     return EpisodeScene(RANDOM, run.objects, "", seed)
 
 
 def scenario_summary(run: TrainingRun) -> dict:
     """What train_config.json records of the scene mix."""
     return {"scenario": run.scenario,
-            "packed_fraction": {RANDOM: 0.0, PACKED: 1.0}.get(run.scenario, run.packed_fraction)}
+            "packed_fraction": {RANDOM: 0.0, PACKED: 1.0}.get(run.scenario, run.packed_fraction),
+            "packed_requests": list(run.packed_requests)}
 
 
 class _Stop(Exception):
@@ -205,7 +224,7 @@ def train(cell: Cell, agent: Agent, run: TrainingRun, log_path: pathlib.Path, re
                               round(run.wall_offset_s + time.monotonic() - started, 2), int(decision.row),
                               int(decision.col), int(decision.rotation), int(step.objects_left or 0),
                               result.loss if result is not None else math.nan,
-                              result.label if result is not None else math.nan, scene.kind)
+                              result.label if result is not None else math.nan, scene.kind, scene.test_case)
             log_file.write(json.dumps(dataclasses.asdict(row)) + "\n")
             log_file.flush()
             progress.update(run.iteration)
