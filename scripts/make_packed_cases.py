@@ -21,9 +21,11 @@ from vpg_sim_bridge.test_cases import FRAME_FIT_FILE, load_frame_fit, packed_cas
 
 # (family, seed) per file, k counting within a family; chosen to cover the families' shapes: a 3x3
 # and a 2x2 cube grid, five planks, three long blocks, a mixed pack of planks, cubes and a long
-# block, and three planks with a cylinder and a cube apart (docs/packed_scenes.md: what each admits).
+# block, three planks with a cylinder and a cube apart, and a 2x3 locked grid of long blocks
+# (docs/packed_scenes.md: what each admits). New cases go at the end: k counts within a family, and
+# the files already shipped must stay as they are.
 CASES = (("cube_grid", 4), ("cube_grid", 2), ("plank_row", 4), ("long_blocks", 0), ("mixed", 0),
-         ("pack_with_clutter", 2))
+         ("pack_with_clutter", 2), ("locked_grid", 0))
 
 
 def case_files() -> list[tuple[str, str, int]]:

@@ -1,7 +1,9 @@
 """Packed scenes: the generator's families lay blocks flush (0.5-1 mm apart) inside the workspace,
-seeded; scene requests ask for them by "packed[:family]"; every block settles in the cell where it
+seeded; a family added later (locked_grid) is given only when asked for, so the default draw gives
+the scenes it always gave; scene requests ask for them by "packed[:family]"; every block settles in the cell where it
 was placed; the upstream-format writer is the reader's inverse; the shipped packed cases are what
 scripts/make_packed_cases.py writes, found by name, and carried by a built wheel."""
+import hashlib
 import itertools
 import math
 import shutil
@@ -16,8 +18,8 @@ from conftest import CONFIG, REPO
 from vpg_perception.cell_config import load_cell_config
 from vpg_sim_bridge.ground_truth import quaternion_to_matrix
 from vpg_sim_bridge.objects import MESH_NAMES, UPSTREAM_COLORS
-from vpg_sim_bridge.packed_scenes import (BLOCKS, FAMILIES, PackSettings, block_size, footprint, packed_scene,
-                                          rectangles_overlap)
+from vpg_sim_bridge.packed_scenes import (BLOCKS, DRAWN_FAMILIES, FAMILIES, PackSettings, block_size, footprint,
+                                          packed_scene, rectangles_overlap)
 from vpg_sim_bridge.scenes import PACKED, plan_scene
 from vpg_sim_bridge.test_cases import (PlacedObject, euler_xyz, load_frame_fit, packed_cases_dir, packed_test_cases,
                                        parse_test_case, read_test_case, resolve_test_case, rot_x, rot_y, rot_z,
@@ -52,6 +54,27 @@ def polygon_distance(a: np.ndarray, b: np.ndarray) -> float:
                 best = min(best, float(np.linalg.norm(p - (s + t * (e - s)))))
         return best
     return min(corner_to_edges(a, b), corner_to_edges(b, a))
+
+
+def locked_neighbours(objects) -> list[tuple[bool, bool]]:
+    """Per object: (whether a block lies against one of its long sides, against one of its ends),
+    each 0.5-1 mm away and square to it (centres in line, in the object's own frame)."""
+    out = []
+    for obj in objects:
+        length, depth, _ = block_size(KIND_OF_MESH[obj.mesh])
+        yaw = yaw_of(obj)
+        c, s = math.cos(yaw), math.sin(yaw)
+        side = end = False
+        for other in objects:
+            if other is obj:
+                continue
+            dx, dy = np.subtract(other.position[:2], obj.position[:2])
+            along, across = c * dx + s * dy, -s * dx + c * dy
+            gaps = (SETTINGS.min_gap_m - 1e-9, SETTINGS.max_gap_m + 1e-9)
+            side |= abs(along) < 1e-9 and gaps[0] <= abs(across) - depth <= gaps[1]
+            end |= abs(across) < 1e-9 and gaps[0] <= abs(along) - length <= gaps[1]
+        out.append((side, end))
+    return out
 
 
 def pack_and_loose(objects):
@@ -92,6 +115,12 @@ def test_families_lay_flat_blocks_flush_and_inside_the_workspace(family):
             assert set(meshes) == {"6.obj"} and 2 <= len(meshes) <= 4
         elif family == "mixed":
             assert len(set(meshes)) >= 2 and 4 <= len(meshes) <= 6
+        elif family == "locked_grid":
+            # One kind longer than the jaw opens (8 cm), 2x2 or 2x3, every block locked along a long
+            # side and at an end.
+            assert len(set(meshes)) == 1 and meshes[0] in ("3.obj", "6.obj") and len(meshes) in (4, 6)
+            assert all(block_size(KIND_OF_MESH[o.mesh])[0] > 0.08 for o in pack)
+            assert locked_neighbours(objects) == [(True, True)] * len(objects), (seed, locked_neighbours(objects))
         if family == "pack_with_clutter":
             assert 2 <= len(loose) <= 4 and 2 <= len(pack) <= 6
             # Loose objects keep the clearance from everything (inflating both by half of it).
@@ -111,18 +140,60 @@ def test_the_same_seed_gives_the_same_scene_and_the_family_is_drawn_first():
     def key(objects):
         return [(o.name, o.mesh, o.color_rgb, o.position, o.rotation.tobytes()) for o in objects]
 
-    drawn = {family: 0 for family in FAMILIES}
+    drawn = {family: 0 for family in DRAWN_FAMILIES}
     scenes = set()
     for seed in range(40):
         objects = packed_scene(WORKSPACE, seed)
         assert key(objects) == key(packed_scene(WORKSPACE, seed))
         # Seed s without a family is seed s with the family it draws.
-        matches = [f for f in FAMILIES if key(packed_scene(WORKSPACE, seed, f)) == key(objects)]
+        matches = [f for f in DRAWN_FAMILIES if key(packed_scene(WORKSPACE, seed, f)) == key(objects)]
         assert len(matches) == 1
+        assert key(packed_scene(WORKSPACE, seed, "locked_grid")) != key(objects)
         drawn[matches[0]] += 1
         scenes.add(str(key(objects)))
     assert all(drawn.values()), drawn
     assert len(scenes) == 40
+
+
+# sha256 of packed_scene(WORKSPACE, s) for s in 0..50 as scene_digest writes it, taken before
+# locked_grid was added: the default draw feeds training runs (and their resumes), so a new family
+# must leave it as it was.
+DEFAULT_DRAW_SHA256 = "3532007519e3c9eddb2dae806761f550eba4def25989e19a16c9f61aa929094b"
+
+
+def scene_digest(seeds, family=None) -> str:
+    """sha256 over the scenes of ``seeds``: per object its seed, name, mesh, colour, position and
+    rotation, each number to 1e-7 (a last-bit difference of a platform's libm does not count)."""
+    def fmt(v):
+        return f"{round(float(v), 7) + 0.0:.7f}"
+    digest = hashlib.sha256()
+    for seed in seeds:
+        for o in packed_scene(WORKSPACE, seed, family):
+            fields = [str(seed), o.name, o.mesh, *map(fmt, o.color_rgb), *map(fmt, o.position),
+                      *map(fmt, o.rotation.ravel())]
+            digest.update(" ".join(fields).encode() + b"\n")
+    return digest.hexdigest()
+
+
+def test_the_default_draw_is_what_it_was_before_locked_grid():
+    assert "locked_grid" in FAMILIES and "locked_grid" not in DRAWN_FAMILIES
+    assert FAMILIES[:len(DRAWN_FAMILIES)] == DRAWN_FAMILIES
+    assert scene_digest(range(51)) == DEFAULT_DRAW_SHA256
+    assert [o.position for o in plan_scene(WORKSPACE, 0, PACKED, 9).objects] == \
+        [o.position for o in packed_scene(WORKSPACE, 9)]
+
+
+def test_locked_grid_is_reproducible_and_draws_both_kinds_and_both_shapes():
+    def key(objects):
+        return [(o.name, o.mesh, o.color_rgb, o.position, o.rotation.tobytes()) for o in objects]
+
+    scenes = [packed_scene(WORKSPACE, s, "locked_grid") for s in range(20)]
+    assert all(key(scene) == key(packed_scene(WORKSPACE, s, "locked_grid")) for s, scene in enumerate(scenes))
+    assert len({str(key(scene)) for scene in scenes}) == 20
+    assert {(scene[0].mesh, len(scene)) for scene in scenes} == {("3.obj", 4), ("3.obj", 6), ("6.obj", 4),
+                                                                 ("6.obj", 6)}
+    plan = plan_scene(WORKSPACE, 0, "packed:locked_grid", 5)
+    assert [o.position for o in plan.objects] == [o.position for o in packed_scene(WORKSPACE, 5, "locked_grid")]
 
 
 def test_plan_scene_takes_packed_requests_and_names_the_families_when_one_is_unknown():
@@ -234,7 +305,7 @@ def test_write_test_case_refuses_what_read_test_case_would(tmp_path):
 
 def test_shipped_packed_cases_are_the_scripts_output_and_resolve_by_name():
     names = [p.name for p in packed_test_cases()]
-    assert 5 <= len(names) <= 6 and all(n.startswith("packed-") for n in names)
+    assert len(names) == 7 and all(n.startswith("packed-") for n in names)
     assert {n.split("-")[1] for n in names} == set(FAMILIES)
     out = subprocess.run([sys.executable, str(REPO / "scripts" / "make_packed_cases.py"), "--check"],
                          capture_output=True, text=True, timeout=120)

@@ -11,7 +11,13 @@ room. ``packed_scene(workspace, seed, family)`` returns such an arrangement, res
   across its row), 0.5-1 mm apart along and across the rows, at least two kinds of block;
 - ``pack_with_clutter``: one pack of the families above (at most six blocks) plus 2-4 loose
   blocks (cubes, planks, long blocks, arches, standing cylinders) on the free table, at least
-  ``clutter_clearance_m`` from the pack and from each other.
+  ``clutter_clearance_m`` from the pack and from each other;
+- ``locked_grid``: a 2x2 or 2x3 grid of one kind longer than the jaw opens (planks lying flat, or
+  long blocks on a long side), rows end to end with long sides against the next row, 0.5-1 mm
+  apart, so every block has a neighbour along a long side and at an end. Given only when asked
+  for (``family="locked_grid"``): a request without a family draws from ``DRAWN_FAMILIES``, which
+  keeps the default draw's scenes as they were. Its corner blocks still admit a grasp across the
+  corner (docs/packed_scenes.md); only the middle blocks of a 2x3 are locked.
 
 Frames and units: base_link, metres, radians. The pack's centre and yaw are random, with every
 block's footprint at least ``margin_m`` inside the workspace. Each block lies flat at rest on the
@@ -32,9 +38,13 @@ from vpg_perception.cell_config import Workspace
 from vpg_sim_bridge.objects import UPSTREAM_COLORS, objects_dir, read_obj
 from vpg_sim_bridge.test_cases import PlacedObject, rot_y, rot_z
 
-FAMILIES = ("cube_grid", "plank_row", "long_blocks", "mixed", "pack_with_clutter")
+# The families a request without one draws from. Kept as they are when families are added: the
+# default "packed" draw (training runs, their resumes and evaluations) must give the same scenes.
+DRAWN_FAMILIES = ("cube_grid", "plank_row", "long_blocks", "mixed", "pack_with_clutter")
+# Every family a request may name; those past DRAWN_FAMILIES are given only when asked for.
+FAMILIES = DRAWN_FAMILIES + ("locked_grid",)
 # The families a pack_with_clutter scene draws its pack from.
-PACK_FAMILIES = FAMILIES[:4]
+PACK_FAMILIES = DRAWN_FAMILIES[:4]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -147,7 +157,15 @@ def _mixed(rng, settings: PackSettings, small: bool = False) -> list[_Slot]:
     return slots
 
 
-_LAYOUTS = {"cube_grid": _cube_grid, "plank_row": _plank_row, "long_blocks": _long_blocks, "mixed": _mixed}
+def _locked_grid(rng, settings: PackSettings, small: bool = False) -> list[_Slot]:
+    # Rows of blocks longer than the jaw opens, end to end, long sides against the next row.
+    kind = ("plank", "long")[int(rng.integers(2))]
+    rows, cols = ((2, 2), (2, 3))[int(rng.integers(2))]
+    return _grid(rng, rows, cols, kind, settings)
+
+
+_LAYOUTS = {"cube_grid": _cube_grid, "plank_row": _plank_row, "long_blocks": _long_blocks, "mixed": _mixed,
+            "locked_grid": _locked_grid}
 
 
 def footprint(kind: str, x: float, y: float, yaw: float, inflate_m: float = 0.0) -> np.ndarray:
@@ -234,17 +252,18 @@ def check_family(family: str | None) -> str | None:
 
 def packed_scene(workspace: Workspace, seed: int, family: str | None = None, table_height_m: float = 0.0,
                  settings: PackSettings = PackSettings()) -> list[PlacedObject]:
-    """A packed scene of ``family`` (None: drawn from ``seed``) resting on the table at
-    ``table_height_m`` (base_link z of the table top; 0 in the simulated cell, whose test cases
-    are written with the table at z = 0). The same seed (and family) gives the same list.
+    """A packed scene of ``family`` (None: drawn from ``seed`` among ``DRAWN_FAMILIES``) resting on
+    the table at ``table_height_m`` (base_link z of the table top; 0 in the simulated cell, whose
+    test cases are written with the table at z = 0). The same seed (and family) gives the same list.
 
     The family is always drawn first, so ``packed_scene(ws, s)`` equals ``packed_scene(ws, s, f)``
-    where seed ``s`` draws family ``f``. Raises ValueError for an unknown family or a workspace
-    too small for the scene.
+    where seed ``s`` draws family ``f``; a family outside ``DRAWN_FAMILIES`` takes that first number
+    too, so adding one shifts nothing the others draw. Raises ValueError for an unknown family or a
+    workspace too small for the scene.
     """
     check_family(family)
     rng = np.random.default_rng(int(seed))
-    drawn = FAMILIES[int(rng.integers(len(FAMILIES)))]
+    drawn = DRAWN_FAMILIES[int(rng.integers(len(DRAWN_FAMILIES)))]
     family = family or drawn
     clutter = family == "pack_with_clutter"
     layout_family = PACK_FAMILIES[int(rng.integers(len(PACK_FAMILIES)))] if clutter else family
