@@ -84,3 +84,36 @@ def test_missing_bag_is_reported(tmp_path, capsys):
     from vpg_bringup.train_cli import main
     assert main(["--bags", str(tmp_path / "nope.mcap"), "--out", str(tmp_path)]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_a_bag_of_runs_that_restart_the_clock_pairs_each_transition_with_its_own_run(tmp_path):
+    # An in-process evaluation restarts simulated time at every run: the second run's heightmaps
+    # repeat the first's stamps with other scenes.
+    from vpg_bringup.episode import EpisodeStep
+    from vpg_bringup.inprocess.recording import InProcessRecorder
+    from vpg_perception.cell_config import Workspace
+    from vpg_perception.heightmap import HeightmapData
+    from vpg_perception.task import Primitive
+    from vpg_policy.records import ActionChoice, ToolTarget
+    workspace = Workspace(-0.724, -0.276, -0.224, 0.224, -0.0001, 0.4)
+
+    def heightmap(stamp_ns, level):
+        return HeightmapData(np.zeros((8, 8, 3), np.uint8), np.full((8, 8), level, np.float32), 0.056, workspace,
+                             stamp_ns)
+
+    choice = ActionChoice(int(Primitive.PUSH), 3, 4, 2, 0.785, ToolTarget(-0.5, 0.0, 0.02, 0.785, (1.0, 0.0, 0.0, 0.0)),
+                          0.7, False, 0.2, 0.7)
+    path = tmp_path / "two_runs.mcap"
+    recorder = InProcessRecorder(path)
+    for run in (1, 2):
+        before = heightmap(10**9, 0.01 * run)
+        for k in range(2):
+            after = heightmap(10**9 * (k + 2), 0.01 * run + 0.001 * (k + 1))
+            recorder.write_step(EpisodeStep(Primitive.PUSH, False, True, 0.5, 3, True, "", 0.0, before, after), choice)
+            before = after
+    recorder.close()
+    loaded = load_bag(path)
+    assert loaded.transitions == 4 and loaded.missing == 0 and loaded.heightmaps == 6
+    levels = [(round(float(s.transition.height_hm.mean()), 4), round(float(s.transition.next_height_hm.mean()), 4))
+              for s in loaded.samples]
+    assert levels == [(0.01, 0.011), (0.011, 0.012), (0.02, 0.021), (0.021, 0.022)]

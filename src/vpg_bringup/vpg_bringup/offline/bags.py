@@ -46,18 +46,30 @@ def load_bag(path: pathlib.Path) -> BagLoad:
     path = pathlib.Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"bag {path} does not exist")
-    heightmaps = {}
-    messages = []
+    # A bag of several in-process runs repeats stamps (each run restarts the simulated clock), so a
+    # Transition takes the heightmaps with its stamps that were written before it (the recorders
+    # write the heightmap after an action before its Transition); one whose heightmap comes later
+    # takes the last with that stamp in the bag.
+    heightmaps, count = {}, 0
+    resolved, deferred = [], []
     for record in read_messages(path):
         if record.topic == HEIGHTMAP_TOPIC:
             data = msg_to_heightmap(deserialize_message(record.data, Heightmap))
             heightmaps[data.stamp_ns] = data
+            count += 1
         elif record.topic == TRANSITION_TOPIC:
-            messages.append(deserialize_message(record.data, TransitionMsg))
+            msg = deserialize_message(record.data, TransitionMsg)
+            pair = (heightmaps.get(stamp_to_ns(msg.heightmap_before_stamp)),
+                    heightmaps.get(stamp_to_ns(msg.heightmap_after_stamp)))
+            resolved.append([msg, *pair])
+            if None in pair:
+                deferred.append(resolved[-1])
+    for entry in deferred:
+        msg = entry[0]
+        entry[1] = entry[1] or heightmaps.get(stamp_to_ns(msg.heightmap_before_stamp))
+        entry[2] = entry[2] or heightmaps.get(stamp_to_ns(msg.heightmap_after_stamp))
     samples, missing = [], 0
-    for msg in messages:
-        before = heightmaps.get(stamp_to_ns(msg.heightmap_before_stamp))
-        after = heightmaps.get(stamp_to_ns(msg.heightmap_after_stamp))
+    for msg, before, after in resolved:
         if before is None or after is None:
             missing += 1
             continue
@@ -67,8 +79,8 @@ def load_bag(path: pathlib.Path) -> BagLoad:
             float(msg.reward), bool(msg.grasp_success), bool(msg.change_detected), after.color, after.height)))
     if missing:
         LOG.warning("%s: %d of %d transitions lack a heightmap with their stamps and were skipped",
-                    path, missing, len(messages))
-    return BagLoad(samples, len(heightmaps), len(messages), missing)
+                    path, missing, len(resolved))
+    return BagLoad(samples, count, len(resolved), missing)
 
 
 def split_holdout(samples: list[BagSample], fraction: float) -> tuple[list[BagSample], list[BagSample]]:
