@@ -202,3 +202,8 @@ def test_packed_training_and_a_recorded_inprocess_evaluation(tmp_path, capsys):
         assert report["scenario_list"] == [{"name": "packed", "num_objects": 0, "test_case": "packed"}]
     finally:
         bag.unlink(missing_ok=True)
+
+
+def test_learning_in_tests_is_an_inprocess_option(capsys):
+    assert evaluate_cli.main(["--learn-online", "--scenario", "packed", "--runs", "1"]) == 2
+    assert "--learn-online needs --inprocess" in capsys.readouterr().err

@@ -92,3 +92,17 @@ def test_steps_move_q_towards_the_label_and_replay_runs():
     assert trainer.iteration == 10 and len(trainer.replay) == 10
     with pytest.raises(ValueError, match="outside"):
         trainer.train_step(transition(GRASP, row=300))
+
+
+def test_a_test_step_learns_the_executed_sample_only():
+    # The original VPG backpropagates every test action but adds nothing to its replay.
+    trainer = Trainer(PolicyConfig(seed=5))
+    failed = transition(GRASP, success=False)
+    before_q = None
+    for _ in range(3):
+        result = trainer.test_step(failed)
+        before_q = result.predicted_q if before_q is None else before_q
+    assert trainer.iteration == 0 and len(trainer.replay) == 0
+    assert result.replay_index is None and result.replay_loss is None
+    # The failed grasp's value moves towards its label (no reward, the scene unchanged).
+    assert abs(result.predicted_q - result.label) < abs(before_q - result.label)

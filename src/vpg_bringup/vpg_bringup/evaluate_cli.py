@@ -57,6 +57,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help="test with this colour rule instead of the checkpoint's: raised cells of two "
                              "chromaticities further apart than T between the jaws are two objects (0 = heights "
                              "only, the default; 0.03 = the rule tuned on the sim's flat-coloured blocks)")
+    parser.add_argument("--learn-online", action="store_true",
+                        help="--inprocess: learn from every test action, as the original VPG tests (one SGD step "
+                             "on the executed sample, no replay; the weights are reset before each run as always); "
+                             "by default the weights stay as loaded")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.add_argument("--graph-log", type=pathlib.Path, help="write the nodes' output to this file")
     parser.add_argument("--inprocess", action="store_true",
@@ -65,13 +69,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 @contextlib.contextmanager
-def inprocess_backend(weights: pathlib.Path, method: str, overrides: dict | None = None, record_trace: bool = False):
+def inprocess_backend(weights: pathlib.Path, method: str, overrides: dict | None = None, record_trace: bool = False,
+                      learn_online: bool = False):
     """(cell, agent) in this process; each run as if alone (the cell's clock restarts), so
     `--runs 1 --seed S` repeats run S - seed of a longer evaluation exactly."""
     from vpg_bringup.inprocess.cell import InProcessCell
     from vpg_bringup.inprocess.policy import InProcessPolicy
     from vpg_bringup.policy_settings import checkpoint_config
-    agent = InProcessPolicy(checkpoint_config(weights, method, overrides), weights=weights, reuse_forward=False)
+    agent = InProcessPolicy(checkpoint_config(weights, method, overrides), weights=weights, reuse_forward=False,
+                            test_learning=learn_online)
     with InProcessCell(restart_clock=True, record_trace=record_trace) as cell:
         yield cell, agent
 
@@ -132,14 +138,17 @@ def main(argv: list[str] | None = None) -> int:
             recorder = inprocess_recorder(args.record)
         overrides = ({"jaw_colour_tolerance": args.jaw_colour_tolerance}
                      if args.jaw_colour_tolerance is not None else None)
-        backend = (inprocess_backend(weights, args.method, overrides, record_trace=recorder is not None)
+        if args.learn_online and not args.inprocess:
+            raise ValueError("--learn-online needs --inprocess (policy_node does not learn in tests yet)")
+        backend = (inprocess_backend(weights, args.method, overrides, record_trace=recorder is not None,
+                                     learn_online=args.learn_online)
                    if args.inprocess else
                    graph_backend(weights, args.method, args.attach, args.record, log_stream,
                                  test_case_dir=args.test_cases, overrides=overrides))
         on_step = (lambda record, step, decision: recorder.write_step(step, decision)) if recorder else None
         with backend as (cell, agent):
             records = evaluation.evaluate(cell, agent, scenarios, args.runs, args.seed, args.max_no_change,
-                                          on_step=on_step)
+                                          on_step=on_step, learn_online=args.learn_online)
     except (FileNotFoundError, FileExistsError, ValueError, CheckpointError) as error:
         print(f"vpg evaluate: {error}", file=sys.stderr)
         return 2
@@ -158,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     summary = evaluation.write_reports(args.out, args.method, records, {
         "weights": str(weights), "seed": args.seed, "runs_per_scenario": args.runs,
         "path": "inprocess" if args.inprocess else "graph",
-        "jaw_colour_tolerance_override": args.jaw_colour_tolerance,
+        "jaw_colour_tolerance_override": args.jaw_colour_tolerance, "learn_online": args.learn_online,
         "scenario_list": [s._asdict() for s in scenarios]})
     print(evaluation.markdown_table((args.method, evaluation.scenario_metrics(n, r)) for n, r in records.items()),
           file=sys.stderr)

@@ -78,10 +78,12 @@ def scenarios(random_objects: int | None, test_cases: pathlib.Path | None, max_c
 
 
 def evaluate(cell: Cell, agent: Agent, scenario_list: Iterable[Scenario], runs: int, seed: int,
-             max_no_change: int = 10, progress=sys.stderr, on_step: OnStep | None = None
-             ) -> dict[str, list[RunRecord]]:
+             max_no_change: int = 10, progress=sys.stderr, on_step: OnStep | None = None,
+             learn_online: bool = False) -> dict[str, list[RunRecord]]:
     """``runs`` test runs per scenario, run i with seed ``seed + i``; a progress line per run.
-    ``on_step(record, step, decision)`` after each action (``episode.run_episode``'s hook: a recorder)."""
+    ``on_step(record, step, decision)`` after each action (``episode.run_episode``'s hook: a recorder).
+    ``learn_online``: the agent learns from each test action (the original VPG's test protocol,
+    with the weights reset before every run as always); off, the weights stay as loaded."""
     scenario_list = list(scenario_list)
     records: dict[str, list[RunRecord]] = {}
     total = len(scenario_list) * runs
@@ -89,8 +91,8 @@ def evaluate(cell: Cell, agent: Agent, scenario_list: Iterable[Scenario], runs: 
     done = 0
     for name, num_objects, test_case in scenario_list:
         for i in range(runs):
-            record = run_episode(cell, agent, name, num_objects, test_case, seed + i, explore=False, train=False,
-                                 reset_weights=True, max_no_change=max_no_change, on_step=on_step)
+            record = run_episode(cell, agent, name, num_objects, test_case, seed + i, explore=False,
+                                 train=learn_online, reset_weights=True, max_no_change=max_no_change, on_step=on_step)
             records.setdefault(name, []).append(record)
             done += 1
             eta = (time.monotonic() - started) / done * (total - done)

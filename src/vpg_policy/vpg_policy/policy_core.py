@@ -182,6 +182,11 @@ class PolicyCore:
         with self.lock:
             return self.trainer.train_step(transition)
 
+    def test_learn(self, transition: Transition) -> TrainStepResult:
+        """Testing with online learning (``Trainer.test_step``): the executed sample only."""
+        with self.lock:
+            return self.trainer.test_step(transition)
+
     @property
     def iteration(self) -> int:
         return self.trainer.iteration

@@ -124,6 +124,17 @@ class Trainer:
         return TrainStepResult(self.iteration, label, predicted, loss, replay_index, replay_loss,
                                (time.perf_counter() - start) * 1000.0)
 
+    def test_step(self, transition: Transition) -> TrainStepResult:
+        """Learn from one executed transition only, as the original VPG does while testing (main.py
+        backpropagates every test action, without replay, and reloads the snapshot after each
+        run): nothing enters the replay and the iteration count stays (testing is not training)."""
+        start = time.perf_counter()
+        transition.validate(self.config.num_rotations)
+        label = self.label(transition)
+        predicted, loss = self._backprop(transition, label)
+        return TrainStepResult(self.iteration, label, predicted, loss, None, None,
+                               (time.perf_counter() - start) * 1000.0)
+
     def replay_step(self, primitive: int, reward: float) -> tuple[Optional[int], Optional[float]]:
         index = self.replay.sample(primitive, reward, self.rng, self.config.replay_power)
         if index is None:

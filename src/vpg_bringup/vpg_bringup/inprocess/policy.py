@@ -50,11 +50,14 @@ class InProcessPolicy:
     ``learn_from_failures``: a primitive the executor refused or that failed while moving (say a
     grasp blocked on the way down) is learnt as a failure (no grasp, no change, reward 0) instead
     of being dropped as the graph's policy_node does (the executor publishes no Transition then),
-    so the policy learns to stop choosing it. It is an ``episode.Agent``.
+    so the policy learns to stop choosing it. ``test_learning``: ``learn`` takes one step on the
+    executed sample only (``Trainer.test_step``, the original's test protocol) instead of a
+    training step with replay. It is an ``episode.Agent``.
     """
 
     def __init__(self, config, weights: Optional[pathlib.Path] = None, checkpoint_dir: Optional[pathlib.Path] = None,
-                 resume: bool = False, reuse_forward: bool = True, learn_from_failures: bool = True):
+                 resume: bool = False, reuse_forward: bool = True, learn_from_failures: bool = True,
+                 test_learning: bool = False):
         from vpg_perception.cell_config import find_config_dir
         from vpg_policy.config import heightmap_size_px, policy_parameters
         from vpg_policy.policy_core import PolicyCore
@@ -63,6 +66,7 @@ class InProcessPolicy:
                                str(checkpoint_dir) if checkpoint_dir else "", resume)
         self.reuse_forward = reuse_forward
         self.learn_from_failures = learn_from_failures
+        self.test_learning = test_learning
         self._install_cache()
         self.last_train = None
 
@@ -107,7 +111,7 @@ class InProcessPolicy:
         transition = self.core.transition_from_stamps(step.before.stamp_ns, step.after.stamp_ns, choice.primitive,
                                                       choice.row, choice.col, choice.rotation, step.reward,
                                                       step.grasp_success, step.change_detected)
-        self.last_train = self.core.train(transition)
+        self.last_train = (self.core.test_learn if self.test_learning else self.core.train)(transition)
         return self.last_train
 
 
