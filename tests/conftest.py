@@ -109,6 +109,23 @@ def wait_for_future(node, future, timeout_s=20.0):
     return future.result()
 
 
+def call_idempotent(node, client, request, timeout_s=60.0, resend_after_s=20.0):
+    """Call a service whose request may safely run twice (a reset to the same scene), sending it
+    again when no answer came within ``resend_after_s``: on a loaded machine a server can answer
+    before it has matched the client's response reader, and Fast DDS then drops the answer
+    (ros2/rmw_fastrtps#390 bounds that wait, it does not remove it)."""
+    deadline = time.monotonic() + timeout_s
+    futures = []
+    while True:
+        futures.append(client.call_async(request))
+        # The first answer wins: a slow answer to an earlier send counts as much as a later one.
+        if spin_until(node, lambda: any(f.done() for f in futures),
+                      min(resend_after_s, max(deadline - time.monotonic(), 0.1))):
+            return next(f for f in futures if f.done()).result()
+        if time.monotonic() >= deadline:
+            raise TimeoutError(f"no answer within {timeout_s} s")
+
+
 def node_parameters(rclpy_node, node_name, names):
     """The values of ``names`` as ``node_name`` holds them (its parameter services, over DDS)."""
     from rclpy.parameter import parameter_value_to_python

@@ -13,7 +13,7 @@ import signal
 import numpy as np
 import pytest
 
-from conftest import CONFIG, node_parameters, spin_until, wait_for_future
+from conftest import CONFIG, call_idempotent, node_parameters, spin_until, wait_for_future
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -74,7 +74,7 @@ def test_executor_node_in_the_sim_graph(graph, rclpy_node, node_processes, tmp_p
     cube.write_text("4.obj 0.35 0.63 0.31 -0.5 0.05 0.026 0 0 0\n")
 
     def run(action, cancel_after_phase=None):
-        assert wait_for_future(node, reset.call_async(ResetScene.Request(test_case=str(cube))), 60.0).success
+        assert call_idempotent(node, reset, ResetScene.Request(test_case=str(cube))).success
         count = len(heightmaps)
         assert spin_until(node, lambda: len(heightmaps) > count + 1, 60.0), "no fresh heightmap after the reset"
         phases = []
@@ -230,8 +230,7 @@ class Cell:
 
     def reset_to_the_cube(self):
         """The lone cube, and a heightmap of it (the arm at home, out of view)."""
-        assert wait_for_future(self.node, self.reset.call_async(ResetScene.Request(test_case=str(self.case))),
-                               60.0).success
+        assert call_idempotent(self.node, self.reset, ResetScene.Request(test_case=str(self.case))).success
         count = len(self.heightmaps)
         assert spin_until(self.node, lambda: len(self.heightmaps) > count + 1, 60.0), "no heightmap after the reset"
         return self.heightmaps[-1]

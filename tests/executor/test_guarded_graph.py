@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import CONFIG, node_parameters, spin_until, wait_for_future
+from conftest import CONFIG, call_idempotent, node_parameters, spin_until, wait_for_future
 
 rclpy = pytest.importorskip("rclpy")
 from action_msgs.msg import GoalStatus  # noqa: E402
@@ -217,7 +217,7 @@ def test_a_grasp_whose_finger_lands_on_a_neighbour_stops_on_contact(graph, rclpy
     assert spin_until(node, lambda: node.count_subscribers(PHASE_TOPIC) >= 2, 30.0), "recorder not on the phases"
 
     # A flush grid of 5 cm cubes, 0.5-1 mm apart: no finger fits between two of them.
-    answer = wait_for_future(node, reset.call_async(ResetScene.Request(test_case="packed:cube_grid", seed=3)), 60.0)
+    answer = call_idempotent(node, reset, ResetScene.Request(test_case="packed:cube_grid", seed=3))
     assert answer.success and answer.objects_in_workspace >= 4, answer.message
     count = len(heightmaps)
     assert spin_until(node, lambda: len(heightmaps) > count + 1, 60.0), "no fresh heightmap after the reset"

@@ -3,7 +3,7 @@ trajectories (followed and rejected), gripper, scene state, /clock."""
 import numpy as np
 import pytest
 
-from conftest import CONFIG, spin_until, wait_for_future
+from conftest import CONFIG, call_idempotent, spin_until, wait_for_future
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -70,8 +70,7 @@ def test_sim_node_graph(sim_node, rclpy_node):
     assert len(scenes.last.objects) == 4
 
     # /sim/reset round trip: a shipped test case by name (then the camera), a seeded random drop, a bad path.
-    response = wait_for_future(node, reset.call_async(ResetScene.Request(test_case="test-10-obj-02.txt")),
-                               timeout_s=60.0)
+    response = call_idempotent(node, reset, ResetScene.Request(test_case="test-10-obj-02.txt"))
     assert response.success and response.objects_in_workspace == 3, response.message
     assert spin_until(node, lambda: scenes.last is not None and scenes.last.objects_in_workspace == 3, 30.0), \
         f"scene state: {scenes.last}"
@@ -97,9 +96,9 @@ def test_sim_node_graph(sim_node, rclpy_node):
     depth_stamps = {(d.header.stamp.sec, d.header.stamp.nanosec) for d in depths.msgs}
     assert any((c.header.stamp.sec, c.header.stamp.nanosec) in depth_stamps for c in colors.msgs[-5:])
 
-    response = wait_for_future(node, reset.call_async(ResetScene.Request(num_objects=5, seed=3)), timeout_s=60.0)
+    response = call_idempotent(node, reset, ResetScene.Request(num_objects=5, seed=3))
     assert response.success and response.objects_in_workspace == 5, response.message
-    bad = wait_for_future(node, reset.call_async(ResetScene.Request(test_case="test-10-obj-99.txt")), timeout_s=60.0)
+    bad = call_idempotent(node, reset, ResetScene.Request(test_case="test-10-obj-99.txt"))
     assert not bad.success and "not found" in bad.message and bad.objects_in_workspace == 5, bad.message
 
     # /clock and stamps are simulated time; joint states carry the UR names at home.

@@ -8,7 +8,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from conftest import CONFIG, spin_until, wait_for_future
+from conftest import CONFIG, call_idempotent, spin_until, wait_for_future
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -99,12 +99,12 @@ def test_bad_resets_are_refused_and_keep_the_scene(node_processes, rclpy_node, t
         np.testing.assert_allclose(positions_of(now), positions_of(old), atol=2e-3, err_msg=what)
 
     # A good reset afterwards: a file under the extra root, then a shipped case by name.
-    response = wait_for_future(node, reset.call_async(ResetScene.Request(test_case="cube.txt")), 60.0)
+    response = call_idempotent(node, reset, ResetScene.Request(test_case="cube.txt"))
     assert response.success and response.objects_in_workspace == 1, response.message
     assert spin_until(node, lambda: [o.mesh for o in scenes[-1].objects] == ["4.obj"], 30.0), objects_of(scenes[-1])
-    response = wait_for_future(node, reset.call_async(ResetScene.Request(test_case="test-10-obj-02")), 60.0)
+    response = call_idempotent(node, reset, ResetScene.Request(test_case="test-10-obj-02"))
     assert response.success and response.objects_in_workspace == 3, response.message
-    response = wait_for_future(node, reset.call_async(ResetScene.Request(num_objects=60, seed=2)), 60.0)
+    response = call_idempotent(node, reset, ResetScene.Request(num_objects=60, seed=2))
     assert response.success and response.objects_in_workspace > 40, response.message
 
 
