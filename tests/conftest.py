@@ -109,6 +109,27 @@ def wait_for_future(node, future, timeout_s=20.0):
     return future.result()
 
 
+def wait_executor_ready(node, timeout_s=60.0):
+    """Until executor_node's /diagnostics says joint states and a wrench have reached it: its
+    action server can be found before its first /joint_states arrives on a loaded machine, and a
+    goal then fails with "no /joint_states received yet"."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    ready = []
+
+    def diagnostics(msg):
+        for status in msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            if status.name == "executor_node" and values.get("joint_states") == "True" \
+                    and values.get("wrench") == "True":
+                ready.append(True)
+    subscription = node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics, 10)
+    try:
+        if not spin_until(node, lambda: bool(ready), timeout_s):
+            raise TimeoutError(f"executor_node not ready (joint states and wrench) within {timeout_s} s")
+    finally:
+        node.destroy_subscription(subscription)
+
+
 def call_idempotent(node, client, request, timeout_s=60.0, resend_after_s=20.0):
     """Call a service whose request may safely run twice (a reset to the same scene), sending it
     again when no answer came within ``resend_after_s``: on a loaded machine a server can answer

@@ -13,7 +13,7 @@ import signal
 import numpy as np
 import pytest
 
-from conftest import CONFIG, call_idempotent, node_parameters, spin_until, wait_for_future
+from conftest import CONFIG, call_idempotent, node_parameters, spin_until, wait_executor_ready, wait_for_future
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -70,6 +70,7 @@ def test_executor_node_in_the_sim_graph(graph, rclpy_node, node_processes, tmp_p
     reset = node.create_client(ResetScene, "/sim/reset")
     client = ActionClient(node, ExecutePrimitive, "/vpg/execute")
     assert reset.wait_for_service(timeout_sec=60.0) and client.wait_for_server(timeout_sec=60.0)
+    wait_executor_ready(node)
     cube = tmp_path / "cube.txt"
     cube.write_text("4.obj 0.35 0.63 0.31 -0.5 0.05 0.026 0 0 0\n")
 
@@ -225,6 +226,7 @@ class Cell:
         self.reset = node.create_client(ResetScene, "/sim/reset")
         self.client = ActionClient(node, ExecutePrimitive, "/vpg/execute")
         assert self.reset.wait_for_service(timeout_sec=60.0) and self.client.wait_for_server(timeout_sec=60.0)
+        wait_executor_ready(node)
         self.case = tmp_path / "cube.txt"
         self.case.write_text(CUBE)
 

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import CONFIG, call_idempotent, node_parameters, spin_until, wait_for_future
+from conftest import CONFIG, call_idempotent, node_parameters, spin_until, wait_executor_ready, wait_for_future
 
 rclpy = pytest.importorskip("rclpy")
 from action_msgs.msg import GoalStatus  # noqa: E402
@@ -214,6 +214,7 @@ def test_a_grasp_whose_finger_lands_on_a_neighbour_stops_on_contact(graph, rclpy
     reset = node.create_client(ResetScene, "/sim/reset")
     client = ActionClient(node, ExecutePrimitive, "/vpg/execute")
     assert reset.wait_for_service(timeout_sec=60.0) and client.wait_for_server(timeout_sec=60.0)
+    wait_executor_ready(node)
     assert spin_until(node, lambda: node.count_subscribers(PHASE_TOPIC) >= 2, 30.0), "recorder not on the phases"
 
     # A flush grid of 5 cm cubes, 0.5-1 mm apart: no finger fits between two of them.
