@@ -31,6 +31,12 @@ HEIGHTMAP = "/vpg/heightmap"
 # 0.64 s at load 12-15; the bound leaves room for a loaded CI machine and still catches a
 # recorder that keeps seconds in memory (64 MiB chunks: 3.8 s).
 MAX_LOSS_S = 1.5
+# The transport itself loses a few samples on a loaded machine, in bursts of up to ~140 ms that hit
+# every fast topic at once, the test's own subscriber too (`vpg bench recording` beside two busy
+# processes: 0-10 of ~1450 joint states in 20 s, 99.3-100 % complete; the CI run of 2026-12-16
+# missed 8 of 126). That is not what a kill costs: what repair must keep is checked against what
+# the recorder had put on disk; the subscriber's view only bounds the transport's loss.
+MIN_TRANSPORT_COMPLETENESS = 0.95
 
 
 def run_vpg(*args, timeout_s=120.0):
@@ -156,9 +162,13 @@ def test_a_kill_9_of_the_recording_executor_leaves_a_bag_that_repairs_to_all_but
         f"last joint state seen at the kill; it holds {counts}"
     assert all(counts.get(topic, 0) >= live.counts[topic] for topic in live.counts), (counts, live.counts)
     recorded = set(bag_joints)
+    on_disk = [s for s in live.stamps if s <= last_seen - MAX_LOSS_S]
+    assert on_disk and all(s in recorded for s in on_disk), \
+        f"repair lost {sum(s not in recorded for s in on_disk)} of the {len(on_disk)} joint states on disk before the kill"
     expected = [s for s in joints if min(bag_joints) <= s <= last_seen - MAX_LOSS_S]
-    assert expected and all(s in recorded for s in expected), \
-        f"{sum(s not in recorded for s in expected)} of {len(expected)} joint states missing before the last second"
+    missing = sum(s not in recorded for s in expected)
+    assert expected and missing <= (1.0 - MIN_TRANSPORT_COMPLETENESS) * len(expected), \
+        f"{missing} of {len(expected)} joint states the test received are missing from the bag before the last second"
 
 
 def test_bag_commands_refuse_a_file_that_is_not_mcap(tmp_path):

@@ -65,7 +65,7 @@ class ExecutorNode(Node):
         if values["record"]:
             name = values["record_name"] or datetime.datetime.now().strftime("run_%Y%m%d_%H%M%S")
             path = pathlib.Path(values["record_dir"]) / f"{name}.mcap"
-            self.recording = TopicRecorder(self, McapRecorder(path), list(values["record_topics"]), self.group)
+            self.recording = TopicRecorder(self, McapRecorder(path), list(values["record_topics"]))
             self.get_logger().info(f"recording to {path}")
         self.runner = StepRunner(self, self.backend, self.cell, self.config, self.transition_pub, self.recording,
                                  values["heightmap_timeout_s"], self.phase_pub)
@@ -140,7 +140,7 @@ class ExecutorNode(Node):
             self.loop_thread.join(timeout=GOAL_STOP_WAIT_S)
         self.backend.close()
         if self.recording is not None:
-            stats = self.recording.recorder.close()
+            stats = self.recording.close()
             # Not the node's logger: after Ctrl-C the context (and its /rosout publisher) is gone.
             rclpy.logging.get_logger("vpg_executor.recorder").info(f"bag closed: {dict(stats.written)} written, {stats.total_dropped} dropped")
 

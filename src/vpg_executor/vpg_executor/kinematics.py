@@ -1,13 +1,19 @@
-"""UR5 forward and analytic inverse kinematics (standard UR DH), with the RG2 tool offset.
+"""UR forward and analytic inverse kinematics (standard UR DH) for any ``ur_type``, with the RG2 tool
+offset and, when given, the robot's factory calibration.
 
 Frames: ``base_link`` is the DH base frame, ``tool0`` is DH frame 6, and the tool centre point
 (TCP, between the fingertips) is ``tool0`` translated by ``tool_length`` metres along tool0 +z.
 Joint angles are radians, DH zeros; positions are metres in ``base_link``; rotations are 3x3.
 
+The arm's table comes from a ``RobotModel`` (vpg_perception.ur_types: ``ur_type`` and
+``ur_calibration_file`` of the shared cell parameters); the default is the nominal UR5.
+
 The closed form follows Hawkins, "Analytic Inverse Kinematics for the Universal Robots UR-5/UR-10
-Arms" (2013): up to 8 solutions (shoulder left/right x wrist up/down x elbow up/down). ``solve``
-wraps each into the joint limits, keeps those whose FK reproduces the pose, and returns the one
-nearest the current joints.
+Arms" (2013): up to 8 solutions (shoulder left/right x wrist up/down x elbow up/down); it holds for
+every UR type (d2 = d3 = 0, a1 = a4..a6 = 0). ``solve`` wraps each into the joint limits, keeps
+those whose FK reproduces the pose, and returns the one nearest the current joints. A calibrated
+chain has no closed form: its solutions are the nominal ones refined by Newton steps on the
+calibrated FK until FK reproduces the pose to 1e-12 m / rad.
 """
 from __future__ import annotations
 
@@ -17,13 +23,13 @@ from typing import Sequence
 
 import numpy as np
 
-# Published UR5 DH parameters (metres, radians).
-UR5_D = (0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823)
-UR5_A = (0.0, -0.425, -0.39225, 0.0, 0.0, 0.0)
-UR5_ALPHA = (math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0)
+from vpg_perception.ur_types import RobotModel, model_for_cell, nominal_model
+
 TWO_PI = 2.0 * math.pi
-_D, _A = np.array(UR5_D), np.array(UR5_A)
-_CA, _SA = np.cos(UR5_ALPHA), np.sin(UR5_ALPHA)
+_NOMINAL_UR5 = nominal_model("ur5")
+# Newton refinement on a calibrated chain: stop below this error (m and rad), give up after this many steps.
+_REFINE_TOLERANCE = 1e-12
+_REFINE_STEPS = 12
 
 
 class IKError(ValueError):
@@ -78,11 +84,12 @@ def _elbow_above_line(frames: np.ndarray) -> np.ndarray:
 
 
 @dataclasses.dataclass(frozen=True)
-class UR5Kinematics:
-    """UR5 + RG2 kinematics.
+class URKinematics:
+    """UR arm + RG2 kinematics.
 
     tool_length_m: TCP offset along tool0 +z, metres.
     position_limits_rad: symmetric +- limit per joint (joint i must lie in [-l_i, l_i]).
+    model: the arm (ur_type, optional calibration); ``for_cell`` takes it from the cell config.
     """
 
     tool_length_m: float = 0.215
@@ -94,6 +101,23 @@ class UR5Kinematics:
     # down onto a table; the nearest-joints choice alone can pick an elbow-down or reach-back arm
     # whose straight-line motions run into the table or switch branch half way.
     elbow_up: bool = False
+    model: RobotModel = _NOMINAL_UR5
+
+    def __post_init__(self):
+        t = self.model.ur_type
+        object.__setattr__(self, "_d", np.array(t.d))
+        object.__setattr__(self, "_a", np.array(t.a))
+        object.__setattr__(self, "_ca", np.cos(t.alpha))
+        object.__setattr__(self, "_sa", np.sin(t.alpha))
+        object.__setattr__(self, "_gh", self.model.joint_transforms() if self.model.calibrated else None)
+
+    @classmethod
+    def for_cell(cls, cell, position_limits_rad: Sequence[float], min_link_z_m: float | None = None,
+                 elbow_up: bool = False, model: RobotModel | None = None) -> "URKinematics":
+        """The kinematics of a CellConfig's arm (its ur_type and ur_calibration_file, loaded here
+        unless ``model`` is given) with its tool length."""
+        return cls(cell.tool_length, tuple(position_limits_rad), min_link_z_m, elbow_up,
+                   model if model is not None else model_for_cell(cell))
 
     def forward_tool0(self, q: Sequence[float]) -> np.ndarray:
         """4x4 pose of tool0 in base_link for joints ``q`` (6, rad)."""
@@ -113,14 +137,19 @@ class UR5Kinematics:
         return self.frames_batch(q)[:, 5]
 
     def frames_batch(self, q: np.ndarray) -> np.ndarray:
-        """(N, 6, 4, 4) poses of DH frames 1..6 (frame 6 = tool0) for joints ``q`` (N, 6)."""
+        """(N, 6, 4, 4) poses of DH frames 1..6 (frame 6 = tool0) for joints ``q`` (N, 6). With a
+        calibration, frame i is the calibrated joint i's frame times the nominal Tz Tx Rx part (near DH
+        frame i; exactly tool0 for i = 6)."""
         q = np.asarray(q, dtype=float).reshape(-1, 6)
-        # All 6 DH transforms of every row built in one go (numpy call overhead dominates here).
         ct, st = np.cos(q), np.sin(q)
+        if self._gh is not None:
+            return self._chain_frames(ct, st)[1]
+        # All 6 DH transforms of every row built in one go (numpy call overhead dominates here).
+        ca, sa, a, d = self._ca, self._sa, self._a, self._d
         links = np.zeros(q.shape + (4, 4))
-        links[..., 0, 0], links[..., 0, 1], links[..., 0, 2], links[..., 0, 3] = ct, -st * _CA, st * _SA, _A * ct
-        links[..., 1, 0], links[..., 1, 1], links[..., 1, 2], links[..., 1, 3] = st, ct * _CA, -ct * _SA, _A * st
-        links[..., 2, 1], links[..., 2, 2], links[..., 2, 3] = _SA, _CA, _D
+        links[..., 0, 0], links[..., 0, 1], links[..., 0, 2], links[..., 0, 3] = ct, -st * ca, st * sa, a * ct
+        links[..., 1, 0], links[..., 1, 1], links[..., 1, 2], links[..., 1, 3] = st, ct * ca, -ct * sa, a * st
+        links[..., 2, 1], links[..., 2, 2], links[..., 2, 3] = sa, ca, d
         links[..., 3, 3] = 1.0
         frames = np.empty_like(links)
         frames[:, 0] = links[:, 0]
@@ -128,12 +157,65 @@ class UR5Kinematics:
             frames[:, i] = frames[:, i - 1] @ links[:, i]
         return frames
 
+    def _chain_frames(self, ct: np.ndarray, st: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Calibrated chain: (before, frames), each (N, 6, 4, 4): joint i's frame before it turns
+        (its axis is that frame's z) and frame i, for joint cosines/sines (N, 6)."""
+        g, h = self._gh
+        rz = np.zeros(ct.shape + (4, 4))
+        rz[..., 0, 0], rz[..., 0, 1], rz[..., 1, 0], rz[..., 1, 1] = ct, -st, st, ct
+        rz[..., 2, 2] = rz[..., 3, 3] = 1.0
+        before, frames = np.empty_like(rz), np.empty_like(rz)
+        previous = np.broadcast_to(np.eye(4), (ct.shape[0], 4, 4))
+        for i in range(6):
+            before[:, i] = previous @ g[i]
+            frames[:, i] = before[:, i] @ rz[:, i] @ h[i]
+            previous = frames[:, i]
+        return before, frames
+
+    def _refine(self, q: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """Newton steps on the calibrated FK from seeds ``q`` (K, 6) towards the tool0 pose
+        ``target``; returns the rows that converged (<= K, 6)."""
+        q = np.array(q, dtype=float)
+        p_target, r_target = target[:3, 3], target[:3, :3]
+        converged = np.zeros(len(q), dtype=bool)
+        for _ in range(_REFINE_STEPS):
+            before, frames = self._chain_frames(np.cos(q), np.sin(q))
+            tool = frames[:, 5]
+            dp = p_target - tool[:, :3, 3]
+            # Small-angle rotation error: 1/2 sum_k r_k x t_k (zero exactly when the rotations agree).
+            dw = 0.5 * np.cross(tool[:, :3, :3], r_target[None], axisa=1, axisb=1).sum(axis=1)
+            error = np.concatenate([dp, dw], axis=1)
+            converged = np.abs(error).max(axis=1) <= _REFINE_TOLERANCE
+            if converged.all():
+                break
+            axes, origins = before[:, :, :3, 2], before[:, :, :3, 3]
+            jacobian = np.concatenate([np.cross(axes, tool[:, None, :3, 3] - origins), axes], axis=2).transpose(0, 2, 1)
+            # Damped least squares: a near-singular wrist (sin q5 ~ 0) must not throw the step away.
+            jjt = jacobian @ jacobian.transpose(0, 2, 1) + 1e-12 * np.eye(6)
+            step = (jacobian.transpose(0, 2, 1) @ np.linalg.solve(jjt, error[..., None]))[..., 0]
+            q = q + np.where(converged[:, None], 0.0, step)
+        return q[converged]
+
     def all_solutions_tool0(self, target: np.ndarray) -> np.ndarray:
-        """Every analytic solution (K <= 8, 6) in (-pi, pi] for a tool0 pose (4x4); raises IKError
-        when there is none. Plain float arithmetic: for 8 small branches it beats numpy's per-call
-        overhead several times over."""
-        d1, _, _, d4, d5, d6 = UR5_D
-        a2, a3 = UR5_A[1], UR5_A[2]
+        """Every IK solution (K <= 8, 6) in (-pi, pi] for a tool0 pose (4x4); raises IKError when
+        there is none. Nominal: the closed form. Calibrated: its solutions for the nominal arm,
+        refined on the calibrated chain (those that do not converge are dropped)."""
+        solutions = self._analytic_solutions(target)
+        if self._gh is None:
+            return solutions
+        refined = self._refine(solutions, target)
+        if len(refined) == 0:
+            raise IKError(f"tool0 target {np.round(target[:3, 3], 4).tolist()}: none of the {len(solutions)} nominal "
+                          f"solutions converges on the calibrated {self.model.name} chain (at a joint limit or "
+                          "singularity); choose another pose")
+        return np.arctan2(np.sin(refined), np.cos(refined))
+
+    def _analytic_solutions(self, target: np.ndarray) -> np.ndarray:
+        """The closed form on the nominal table. Plain float arithmetic: for 8 small branches it
+        beats numpy's per-call overhead several times over."""
+        t = self.model.ur_type
+        d1, _, _, d4, d5, d6 = t.d
+        a2, a3 = t.a[1], t.a[2]
         (r00, r01, r02, px), (r10, r11, r12, py), (r20, r21, r22, pz) = target[:3].tolist()
         wx, wy = px - d6 * r02, py - d6 * r12
         radius = math.hypot(wx, wy)
@@ -254,3 +336,7 @@ class UR5Kinematics:
         if best is None:
             raise IKError(errors[0])
         return best
+
+
+# The name every caller used when only the UR5 existed; the same class (default model: nominal UR5).
+UR5Kinematics = URKinematics

@@ -13,6 +13,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import logging
+import math
 import time
 from typing import Callable, Protocol, Sequence
 
@@ -22,7 +23,7 @@ from vpg_perception.cell_config import CellConfig
 
 from .config import ExecutorConfig
 from .force_guard import ForceGuard
-from .kinematics import IKError, UR5Kinematics, top_down_rotation
+from .kinematics import IKError, URKinematics, top_down_rotation
 from .trajectory import PlannedTrajectory, TrajectoryError, plan_joint_motion, plan_tool_line
 
 LOG = logging.getLogger(__name__)
@@ -83,8 +84,20 @@ class MotionRecord:
     tcp_target: np.ndarray | None
 
 
+def check_velocity_limit(kinematics: URKinematics, joint_velocity_limit: float) -> None:
+    """ValueError when the configured joint speed limit exceeds what the arm type allows on its
+    slowest joint (the UR10/UR10e/UR16e base and shoulder turn at most 120 deg/s): trajectories
+    planned faster would be refused or faulted by the controller."""
+    ur_type = kinematics.model.ur_type
+    slowest = min(ur_type.max_velocity_rad_s)
+    if joint_velocity_limit > slowest + 1e-5:
+        raise ValueError(f"joint_velocity_limit {joint_velocity_limit:g} rad/s exceeds the {ur_type.name}'s slowest "
+                         f"joint limit {slowest:.6f} rad/s ({math.degrees(slowest):.0f} deg/s); set joint_velocity_limit "
+                         f"<= {math.floor(slowest * 1e6) / 1e6:.6f} in the cell config's \"/**\" section")
+
+
 class Arm:
-    """Safe moves of the UR5 + RG2 for the primitives (all positions in base_link, metres).
+    """Safe moves of the UR arm + RG2 for the primitives (all positions in base_link, metres).
 
     ``on_phase(name)`` is called at the start of each phase (feedback); ``should_stop()`` is polled
     during motions (cancel). ``history`` keeps every executed motion of the current primitive.
@@ -96,8 +109,10 @@ class Arm:
         self.backend = backend
         self.cell = cell
         self.config = config
-        self.kinematics = UR5Kinematics(cell.tool_length, tuple(config.joint_position_limits),
-                                        cell.table_height + config.min_link_height_m, elbow_up=True)
+        # The cell's arm (ur_type, and its factory calibration when one is configured).
+        self.kinematics = URKinematics.for_cell(cell, config.joint_position_limits,
+                                                cell.table_height + config.min_link_height_m, elbow_up=True)
+        check_velocity_limit(self.kinematics, config.joint_velocity_limit)
         self.on_phase = on_phase or (lambda name: None)
         self.should_stop = should_stop or (lambda: False)
         self.on_trajectory = on_trajectory or (lambda trajectory: None)

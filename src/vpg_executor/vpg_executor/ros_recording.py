@@ -1,8 +1,20 @@
 """Feeds chosen topics of a running graph into a McapRecorder (the node side of the recorder):
 raw (CDR) subscriptions, so nothing is deserialised; each topic is subscribed once its type is
-known from the graph (checked every second), so topics may appear after the node starts."""
+known from the graph (checked every second), so topics may appear after the node starts.
+
+The subscriptions live on a hidden node with an executor thread of its own, so that ~500 raw
+callbacks a second (wrench and contacts at 125 Hz, joint states, images) never queue behind the
+node's goals, and a goal's callbacks never wait behind them. Discovery (a graph query, then
+importing and parsing each new type: tens of ms a topic) runs in a thread of its own too, so that
+no new topic holds up the callbacks of those already recorded. On a loaded machine the transport
+still loses a few samples (`vpg bench recording`, docs/benchmarks.md), its other subscribers too.
+"""
 from __future__ import annotations
 
+import threading
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 
@@ -17,26 +29,61 @@ DEFAULT_RECORD_TOPICS = [
 ]
 # Written by the executor itself rather than subscribed (the goal of each /vpg/execute call).
 EXECUTED_ACTION_TOPIC = "/vpg/executed_action"
+# How often topics not yet in the graph are looked for.
+DISCOVERY_PERIOD_S = 1.0
+
 
 
 class TopicRecorder:
-    """Subscribes ``topics`` on ``node`` and writes every message to ``recorder``."""
+    """Subscribes ``topics`` in the context of ``owner`` (the executor node) and writes every
+    message to ``recorder``; ``close`` stops the subscriptions, then closes the bag."""
 
-    def __init__(self, node, recorder: McapRecorder, topics: list[str], callback_group):
-        self.node = node
+    def __init__(self, owner, recorder: McapRecorder, topics: list[str]):
         self.recorder = recorder
         self.pending = [t for t in topics if t != EXECUTED_ACTION_TOPIC]
-        self._group = callback_group
         self._subscriptions = []
         if EXECUTED_ACTION_TOPIC in topics:
             recorder.add_topic(EXECUTED_ACTION_TOPIC, "vpg_interfaces/msg/Action", qos_profiles_yaml())
         self.record_actions = EXECUTED_ACTION_TOPIC in topics
-        self._timer = node.create_timer(1.0, self.discover_callback, callback_group=callback_group)
-        self.discover_callback()
+        # Hidden (leading underscore): `ros2 node list` shows the node it serves, not this helper.
+        self.node = rclpy.create_node(f"_{owner.get_name()}_recorder", context=owner.context,
+                                      start_parameter_services=False)
+        self._executor = SingleThreadedExecutor(context=owner.context)
+        self._executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, name="recorder", daemon=True)
+        self._thread.start()
+        self._stop = threading.Event()
+        self.discover()
+        self._discovery = threading.Thread(target=self._discover_until_stopped, name="recorder-discovery", daemon=True)
+        self._discovery.start()
 
-    def discover_callback(self) -> None:
-        if not self.pending:
-            return
+    def _discover_until_stopped(self) -> None:
+        while self.pending and not self._stop.wait(DISCOVERY_PERIOD_S):
+            try:
+                self.discover()
+            except Exception as error:  # a context shut down under us ends discovery, not the node
+                if not self._stop.is_set():
+                    self.node.get_logger().error(f"topic discovery stopped: {error}")
+                return
+
+    def _spin(self) -> None:
+        try:
+            self._executor.spin()
+        except (ExternalShutdownException, KeyboardInterrupt):
+            pass
+
+    def close(self):
+        """Stop recording and close the bag (before the ROS context shuts down); the bag's
+        RecorderStats."""
+        self._stop.set()
+        self._discovery.join(timeout=2.0)
+        self._executor.shutdown(timeout_sec=1.0)
+        self._thread.join(timeout=1.0)
+        self.node.destroy_node()
+        return self.recorder.close()
+
+    def discover(self) -> None:
+        """Subscribe every pending topic whose type the graph now knows."""
         known = dict(self.node.get_topic_names_and_types())
         for topic in list(self.pending):
             types = known.get(topic)
@@ -53,8 +100,7 @@ class TopicRecorder:
             self.recorder.add_topic(topic, type_name, qos_profiles_yaml(reliable=reliable))
             qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT)
             self._subscriptions.append(self.node.create_subscription(
-                msg_class, topic, lambda data, t=topic: self.recorder.write(t, data), qos, raw=True,
-                callback_group=self._group))
+                msg_class, topic, lambda data, t=topic: self.recorder.write(t, data), qos, raw=True))
             self.pending.remove(topic)
             self.node.get_logger().info(f"recording {topic} ({type_name})")
 

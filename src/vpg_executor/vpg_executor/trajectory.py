@@ -15,7 +15,7 @@ import numpy as np
 from ruckig import ControlInterface, InputParameter, Result, Ruckig, Trajectory
 
 from .config import MotionLimits
-from .kinematics import IKError, UR5Kinematics
+from .kinematics import IKError, URKinematics
 
 
 class TrajectoryError(ValueError):
@@ -149,7 +149,7 @@ def _profile_1d(length: float, v_max: float, a_max: float, j_max: float) -> Traj
     return trajectory
 
 
-def plan_tool_line(kinematics: UR5Kinematics, q_start: Sequence[float], p_end: Sequence[float], rotation: np.ndarray,
+def plan_tool_line(kinematics: URKinematics, q_start: Sequence[float], p_end: Sequence[float], rotation: np.ndarray,
                    limits: MotionLimits, joint_names: Sequence[str], max_speed_m_s: float, max_acceleration_m_s2: float,
                    sample_period_s: float = 0.008, waypoint_spacing_m: float = 0.005,
                    label: str = "") -> PlannedTrajectory:

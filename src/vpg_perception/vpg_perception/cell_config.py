@@ -17,6 +17,8 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 import yaml
 
+from .ur_types import DEFAULT_UR_TYPE, get_ur_type
+
 SHARED_SECTION = "/**"
 
 # The "/**" section of config/sim_cell.yaml, value for value (a test holds them equal): the one
@@ -44,6 +46,8 @@ BUILTIN_SIM_CELL: dict[str, Any] = {
     "joint_position_limits": [6.283185, 6.283185, 3.141593, 6.283185, 6.283185, 6.283185],
     "joint_velocity_limit": 3.141593,
     "home_joint_positions": [1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0],
+    "ur_type": "ur5",
+    "ur_calibration_file": "",
 }
 
 
@@ -143,6 +147,10 @@ class CellConfig:
     source: str = ""
     # Calibrated depth correction: true depth = depth_scale x the camera's depth (1.0 = none).
     depth_scale: float = 1.0
+    # The arm's model (vpg_perception.ur_types: its DH table and limits) and, optionally, the
+    # robot's factory calibration as ur_calibration writes it ("" = the type's nominal kinematics).
+    ur_type: str = DEFAULT_UR_TYPE
+    ur_calibration_file: str = ""
 
     @property
     def grid_shape(self) -> tuple[int, int]:
@@ -164,6 +172,7 @@ class CellConfig:
         depth_scale = float(params.get("depth_scale", 1.0))
         if not 0.5 < depth_scale < 2.0:
             raise ValueError(f"depth_scale must be near 1 (a calibrated correction), got {depth_scale}")
+        ur_type = get_ur_type(str(params.get("ur_type", DEFAULT_UR_TYPE))).name
         return cls(
             workspace=Workspace.from_flat(params["workspace"]),
             heightmap_resolution=resolution,
@@ -173,6 +182,8 @@ class CellConfig:
             tool_length=float(params["tool_length"]),
             source=source,
             depth_scale=depth_scale,
+            ur_type=ur_type,
+            ur_calibration_file=str(params.get("ur_calibration_file", "") or "").strip(),
         )
 
 

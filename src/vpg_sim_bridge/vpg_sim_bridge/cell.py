@@ -25,6 +25,7 @@ from vpg_sim_bridge.contacts import ContactSample, flange_wrench, robot_contacts
 from vpg_sim_bridge.gripper import Gripper
 from vpg_sim_bridge.objects import BlockAsset, load_block_asset
 from vpg_sim_bridge.renderer import MirrorObject, MirrorRenderer, VisualSnapshot
+from vpg_perception.ur_types import model_for_cell
 from vpg_sim_bridge.robot_urdf import UR5_JOINT_NAMES, GripperGeometry, ur5_rg2_urdf
 from vpg_sim_bridge.scenes import DEFAULT_MAX_OBJECTS, DropSettings, ScenePlan, plan_scene
 from vpg_sim_bridge.test_cases import PlacedObject, load_frame_fit
@@ -110,6 +111,8 @@ class SimCell:
         self.home_positions = np.asarray(shared_params.get(
             "home_joint_positions", [1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]), dtype=np.float64)
         self._gripper_geometry = GripperGeometry()
+        # The arm the cell config names (ur_type, ur_calibration_file): the executor plans for the same one.
+        self.robot_model = model_for_cell(config)
         self._urdf_path = self._write_urdf()
         self._assets: dict[str, BlockAsset] = {}
         self._p = direct_client()
@@ -124,10 +127,11 @@ class SimCell:
     # --- world -------------------------------------------------------------------------------
     def _write_urdf(self) -> pathlib.Path:
         text = ur5_rg2_urdf(self.config.tool_length, self.limits.position_rad, self.limits.velocity_rad_s,
-                            gripper=self._gripper_geometry, calibration_target=self.calibration_target)
+                            gripper=self._gripper_geometry, calibration_target=self.calibration_target,
+                            model=self.robot_model)
         folder = pathlib.Path(tempfile.gettempdir()) / f"vpg_sim_bridge_{os.getuid()}"
         folder.mkdir(exist_ok=True)
-        path = folder / f"ur5_rg2_{hashlib.sha1(text.encode()).hexdigest()[:12]}.urdf"
+        path = folder / f"{self.robot_model.name}_rg2_{hashlib.sha1(text.encode()).hexdigest()[:12]}.urdf"
         if not path.is_file():
             tmp = path.with_suffix(f".tmp{os.getpid()}")
             tmp.write_text(text)
@@ -161,7 +165,7 @@ class SimCell:
         links = {p.getJointInfo(self._robot, j)[12].decode(): j for j in range(p.getNumJoints(self._robot))}
         missing = [n for n in self.limits.names if n not in joints]
         if missing:
-            raise ValueError(f"joint_names {missing} are not UR5 joints ({list(UR5_JOINT_NAMES)}); fix the cell config")
+            raise ValueError(f"joint_names {missing} are not UR arm joints ({list(UR5_JOINT_NAMES)}); fix the cell config")
         self._arm_joints = [joints[n] for n in self.limits.names]
         self._link_names = {-1: "base_link", **{index: name for name, index in links.items()}}
         self._tcp_link = links["tcp"]

@@ -14,6 +14,7 @@ import dataclasses
 import math
 
 from vpg_perception.calibration_target import CheckerboardTarget
+from vpg_perception.ur_types import RobotModel, urdf_rpy_from_rotation
 
 UR5_JOINT_NAMES = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
                    "wrist_1_joint", "wrist_2_joint", "wrist_3_joint")
@@ -21,11 +22,18 @@ UR5_JOINT_NAMES = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
 
 @dataclasses.dataclass(frozen=True)
 class DHParameters:
-    """Standard DH parameters of a 6-joint UR arm (metres, radians); ur_description nominal UR5."""
+    """Standard DH parameters of a 6-joint UR arm (metres, radians); default: ur_description's
+    nominal UR5 (vpg_perception.ur_types.UR_TYPES holds every type's)."""
 
     d: tuple[float, ...] = (0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823)
     a: tuple[float, ...] = (0.0, -0.425, -0.39225, 0.0, 0.0, 0.0)
     alpha: tuple[float, ...] = (math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0)
+
+    @classmethod
+    def of(cls, model: RobotModel) -> "DHParameters":
+        """The nominal table of ``model``'s ur_type."""
+        t = model.ur_type
+        return cls(tuple(t.d), tuple(t.a), tuple(t.alpha))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,7 +50,8 @@ class GripperGeometry:
     body_mass_kg: float = 0.65
 
 
-# UR5 link masses (ur_description), kg, and collision radii, m.
+# UR5 link masses (ur_description), kg, and collision radii, m; a RobotModel brings its type's masses
+# and efforts (the radii stay: collision shapes only need to be about right).
 _LINK_MASSES_KG = (3.7, 8.393, 2.275, 1.219, 1.219, 0.1879)
 _LINK_RADII_M = (0.06, 0.054, 0.045, 0.04, 0.04, 0.035)
 _EFFORT_NM = (150.0, 150.0, 150.0, 28.0, 28.0, 28.0)
@@ -86,12 +95,24 @@ def ur5_rg2_urdf(tool_length_m: float = 0.215,
                  velocity_limit_rad_s: float = math.pi,
                  dh: DHParameters = DHParameters(),
                  gripper: GripperGeometry = GripperGeometry(),
-                 calibration_target: CheckerboardTarget | None = None) -> str:
+                 calibration_target: CheckerboardTarget | None = None,
+                 model: RobotModel | None = None) -> str:
     """URDF text of the arm with the gripper on tool0 and a ``tcp`` link at the fingertip centre;
-    with ``calibration_target``, that checkerboard too (visual only) on a ``calibration_target`` link."""
+    with ``calibration_target``, that checkerboard too (visual only) on a ``calibration_target`` link.
+    ``model`` (replaces ``dh``): that arm's table or calibrated chain, link masses and torques; a
+    joint's speed limit is the smaller of ``velocity_limit_rad_s`` and the type's."""
     if len(position_limits_rad) != 6:
         raise ValueError(f"need 6 joint position limits, got {len(position_limits_rad)}")
-    parts = ['<?xml version="1.0"?>', '<robot name="ur5_rg2">',
+    masses, efforts, velocities, name = _LINK_MASSES_KG, _EFFORT_NM, (velocity_limit_rad_s,) * 6, "ur5"
+    origins = None
+    if model is not None:
+        t = model.ur_type
+        dh, masses, efforts, name = DHParameters.of(model), t.link_masses_kg, t.max_effort_nm, t.name
+        # Only clamp where the type is really slower (keeps the configured number, and the file, as it was).
+        velocities = tuple(v if v <= m + 1e-5 else m for v, m in zip(velocities, t.max_velocity_rad_s))
+        if model.calibrated:
+            origins = _calibrated_origins(model)
+    parts = ['<?xml version="1.0"?>', f'<robot name="{name}_rg2">',
              '<material name="ur_grey"><color rgba="0.7 0.7 0.72 1"/></material>',
              '<material name="rg2_dark"><color rgba="0.25 0.25 0.28 1"/></material>',
              '<material name="pad"><color rgba="0.1 0.1 0.1 1"/></material>']
@@ -100,35 +121,52 @@ def ur5_rg2_urdf(tool_length_m: float = 0.215,
                  + _cylinder_between((0, 0, 0.0), (0, 0, 0.06), 0.075) + "</link>")
     parent = "base_link"
     fixed_prev = ((0.0, 0.0, 0.0), 0.0)  # (xyz, roll) of the previous link's fixed DH part
-    for i, name in enumerate(UR5_JOINT_NAMES):
+    for i, joint_name in enumerate(UR5_JOINT_NAMES):
         link = f"link_{i + 1}"
-        d, a = dh.d[i], dh.a[i]
-        # In link i's frame (after Rz(q_i)) the link runs up z by d, then along x by a.
+        # In link i's frame (after Rz(q_i)) the link runs up z to the next joint's height, then across
+        # to it: (a, 0, d) for a DH table.
+        a, y, d = (dh.a[i], 0.0, dh.d[i]) if origins is None else origins[i + 1][0]
         shapes = _cylinder_between((0, 0, 0), (0, 0, d), _LINK_RADII_M[i])
-        shapes += _cylinder_between((0, 0, d), (a, 0, d), _LINK_RADII_M[i])
+        shapes += _cylinder_between((0, 0, d), (a, y, d), _LINK_RADII_M[i])
         if i == 0:
             shapes = _cylinder_between((0, 0, 0.0), (0, 0, d + 0.02), _LINK_RADII_M[i])
-        centre = (a / 2, 0.0, d / 2)
-        parts.append(f'<link name="{link}">' + _inertial(_LINK_MASSES_KG[i], centre) + shapes + "</link>")
-        xyz, roll = fixed_prev
+        centre = (a / 2, y / 2, d / 2)
+        parts.append(f'<link name="{link}">' + _inertial(masses[i], centre) + shapes + "</link>")
         limit = position_limits_rad[i]
         parts.append(
-            f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{link}"/>'
-            f'<origin xyz="{_fmt(*xyz)}" rpy="{roll:.9g} 0 0"/><axis xyz="0 0 1"/>'
-            f'<limit lower="{-limit:.9g}" upper="{limit:.9g}" effort="{_EFFORT_NM[i]}" velocity="{velocity_limit_rad_s:.9g}"/>'
+            f'<joint name="{joint_name}" type="revolute"><parent link="{parent}"/><child link="{link}"/>'
+            f'{_origin(fixed_prev, origins, i)}<axis xyz="0 0 1"/>'
+            f'<limit lower="{-limit:.9g}" upper="{limit:.9g}" effort="{efforts[i]}" velocity="{velocities[i]:.9g}"/>'
             f'<dynamics damping="0.5" friction="0.0"/></joint>')
         # Tz(d) Tx(a) Rx(alpha): the translation is (a, 0, d) in link i's frame, then roll alpha.
-        fixed_prev = ((a, 0.0, d), dh.alpha[i])
+        fixed_prev = ((dh.a[i], 0.0, dh.d[i]), dh.alpha[i])
         parent = link
-    xyz, roll = fixed_prev
     parts.append('<link name="tool0">' + _inertial(0.01) + "</link>")
     parts.append(f'<joint name="tool0_joint" type="fixed"><parent link="{parent}"/><child link="tool0"/>'
-                 f'<origin xyz="{_fmt(*xyz)}" rpy="{roll:.9g} 0 0"/></joint>')
+                 f'{_origin(fixed_prev, origins, 6)}</joint>')
     parts.extend(_gripper_parts(tool_length_m, gripper))
     if calibration_target is not None:
         parts.extend(_calibration_target_parts(calibration_target))
     parts.append("</robot>")
     return "\n".join(parts)
+
+
+def _calibrated_origins(model: RobotModel) -> list[tuple[tuple[float, ...], tuple[float, ...]]]:
+    """(xyz, URDF rpy) of the 7 fixed transforms of a calibrated chain: joint i's origin in link
+    i-1's frame (i = 0..5; link -1 is base_link) and tool0's in link 6's. With frame_i = frame_{i-1}
+    G_i Rz(q_i) H_i (RobotModel.joint_transforms), link i's frame is frame_{i-1} G_i Rz(q_i), so
+    joint i's origin is H_{i-1} G_i and tool0's is H_6."""
+    g, h = model.joint_transforms()
+    transforms = [g[0]] + [h[i - 1] @ g[i] for i in range(1, 6)] + [h[5]]
+    return [(tuple(t[:3, 3].tolist()), urdf_rpy_from_rotation(t[:3, :3])) for t in transforms]
+
+
+def _origin(fixed_prev, origins, index: int) -> str:
+    if origins is None:
+        xyz, roll = fixed_prev
+        return f'<origin xyz="{_fmt(*xyz)}" rpy="{roll:.9g} 0 0"/>'
+    xyz, rpy = origins[index]
+    return f'<origin xyz="{" ".join(f"{v:.12g}" for v in xyz)}" rpy="{" ".join(f"{v:.12g}" for v in rpy)}"/>'
 
 
 def _gripper_parts(tool_length_m: float, g: GripperGeometry) -> list[str]:
