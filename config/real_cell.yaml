@@ -32,6 +32,12 @@
     joint_position_limits: [6.283185, 6.283185, 3.141593, 6.283185, 6.283185, 6.283185]
     joint_velocity_limit: 3.141593
     home_joint_positions: [1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]
+    # YOUR arm's model: ur3, ur5, ur10, ur3e, ur5e, ur10e or ur16e, as the UR driver's ur_type (a UR5e
+    # run with ur5 puts the TCP 5.6 cm high). ur10/ur10e/ur16e: joint_velocity_limit <= 2.094 rad/s.
+    ur_type: ur5
+    # The robot's factory calibration, extracted once with ur_calibration (docs/ur_types.md); "" = the
+    # nominal table (millimetres off). Give an absolute path.
+    ur_calibration_file: ""
 
 # The executor on the real UR5 + RG2: the same names as in sim_cell.yaml, gentler motion.
 executor_node:
@@ -72,6 +78,9 @@ executor_node:
     # After a guard trips, the arm is back at its last contact-free joints this soon (s).
     contact_stop_s: 0.024
     require_wrench: true
+    # Move only while the UR driver's io_and_status_controller reports the program running, robot
+    # mode RUNNING and safety mode NORMAL; after any stop nothing moves until /vpg/rearm is called.
+    require_robot_ready: true
     # The opening is gripper_open_width_m in "/**".
     gripper_closed_width_m: 0.0
     grasp_success_min_width_m: 0.008

@@ -48,10 +48,26 @@
     joint_velocity_limit: 3.141593
     # Joint positions where the arm waits out of the camera's view, rad.
     home_joint_positions: [1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]
+    # The arm's model: ur3, ur5, ur10, ur3e, ur5e, ur10e or ur16e (the UR driver's ur_type). Its DH table
+    # (ur_description's default kinematics) drives IK/FK, planning, calibration and the simulated arm's
+    # URDF, so sim_node and executor_node always see the same arm (docs/ur_types.md). ur10/ur10e/ur16e
+    # turn their base and shoulder at most 2.094 rad/s: lower joint_velocity_limit to match.
+    ur_type: ur5
+    # The robot's factory calibration, the YAML ur_calibration's calibration_correction writes ("" =
+    # the type's nominal table; a relative path is taken from the working directory).
+    ur_calibration_file: ""
 
 # The PyBullet cell (vpg_sim_bridge sim_node). Rates are in simulated time.
 sim_node:
   ros__parameters:
+    # UR driver stand-in (docs/ur_driver_standin.md). Protective stop when the mean contact |F| of 3
+    # control cycles passes this, N (UR5 default Normal-mode force limit); 0 = never.
+    protective_stop_force_n: 150.0
+    # The External Control program plays at start (false: stopped until /dashboard_client/play).
+    program_running_at_start: true
+    # Its pendant and safety hooks stay node defaults, set at run time (ros2 param set, or
+    # set_parameters) or with -p: speed_slider_percent (100), safety_mode (1 NORMAL; 3 PROTECTIVE_STOP,
+    # 5 SAFEGUARD_STOP ...), robot_mode (7 RUNNING; 3 POWER_OFF, 5 IDLE).
     # Physics step, seconds.
     time_step_s: 0.0041666666666666666
     # Simulated seconds per wall second; 0 = as fast as the CPU allows.
@@ -121,6 +137,10 @@ executor_node:
     # After a guard trips, the arm is back at its last contact-free joints this soon (s).
     contact_stop_s: 0.008
     require_wrench: true
+    # Move only while the UR driver's status topics (sim_node stands in for them) report the program
+    # running, robot mode RUNNING and safety mode NORMAL; after any stop nothing moves until
+    # /vpg/rearm is called.
+    require_robot_ready: true
     # RG2 widths (m): closed, and the width above which a closed grasp holds something (the opening
     # is gripper_open_width_m in "/**").
     gripper_closed_width_m: 0.0

@@ -72,6 +72,33 @@ else
   say "vpg_interfaces up to date"
 fi
 
+# The UR driver's RobotMode/SafetyMode (src/ur_dashboard_msgs/README.md): not on PyPI, built the same way.
+UR_MSGS_BUILD="$ROOT/build/ur_dashboard_msgs"
+UR_MSGS_DIGEST="$(digest "$ROOT"/src/ur_dashboard_msgs/{CMakeLists.txt,package.xml} "$ROOT"/src/ur_dashboard_msgs/msg/*)-$REQ_DIGEST"
+if ! stamp_ok ur_dashboard_msgs "$UR_MSGS_DIGEST"; then
+  command -v cc >/dev/null 2>&1 || command -v gcc >/dev/null 2>&1 ||
+    fail "no C compiler: ur_dashboard_msgs builds C type support. Install one (Debian: apt-get install build-essential)"
+  command -v c++ >/dev/null 2>&1 || command -v g++ >/dev/null 2>&1 ||
+    fail "no C++ compiler: install one (Debian: apt-get install build-essential)"
+  "$VENV/bin/python" "$ROOT/scripts/fix_wheel_cmake_paths.py"
+  say "building ur_dashboard_msgs into the venv"
+  rm -rf "$UR_MSGS_BUILD"; mkdir -p "$UR_MSGS_BUILD"
+  export AMENT_PREFIX_PATH="$VENV" PATH="$VENV/bin:$PATH"
+  if ! ( cd "$UR_MSGS_BUILD" &&
+         cmake "$ROOT/src/ur_dashboard_msgs" -DCMAKE_INSTALL_PREFIX="$VENV" -DBUILD_TESTING=OFF \
+               -DPython3_EXECUTABLE="$VENV/bin/python" > "$UR_MSGS_BUILD/configure.log" 2>&1 &&
+         cmake --build . -j "$(nproc)" > "$UR_MSGS_BUILD/build.log" 2>&1 &&
+         cmake --install . > "$UR_MSGS_BUILD/install.log" 2>&1 ); then
+    tail -n 30 "$UR_MSGS_BUILD"/*.log >&2
+    fail "building ur_dashboard_msgs failed; the logs are in $UR_MSGS_BUILD"
+  fi
+  "$VENV/bin/python" -c 'from ur_dashboard_msgs.msg import RobotMode, SafetyMode' ||
+    fail "ur_dashboard_msgs built but does not import; see $UR_MSGS_BUILD/*.log"
+  stamp_set ur_dashboard_msgs "$UR_MSGS_DIGEST"
+else
+  say "ur_dashboard_msgs up to date"
+fi
+
 PKG_DIGEST="$(digest "$ROOT"/src/*/setup.py "$ROOT"/src/*/setup.cfg "$ROOT"/src/*/package.xml "$ROOT"/src/*/csrc/*.c)"
 # The compiled heightmap kernel lives in the source tree (editable install): rebuild if it is gone.
 if ! stamp_ok packages "$PKG_DIGEST" ||

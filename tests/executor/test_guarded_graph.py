@@ -3,6 +3,7 @@ grasp descent through executor_node stops on a neighbour, with the force in its 
 result, every phase on /vpg/executor_phase, and the contact streams in the bag.
 
 Real processes on this session's ROS domain; every wait is on discovery or on messages."""
+import dataclasses
 import math
 
 import numpy as np
@@ -86,7 +87,8 @@ def test_the_contact_state_pairs_bodies_links_and_forces():
 def test_a_guarded_motion_without_any_wrench_is_refused_before_anything_is_sent(rclpy_node):
     sent = []
     rclpy_node.create_subscription(JointTrajectory, TRAJECTORY_TOPIC, sent.append, 10)
-    backend = RosTopicBackend(rclpy_node, EXECUTOR, None)
+    # Without the safety gate, whose missing status topics would refuse first.
+    backend = RosTopicBackend(rclpy_node, dataclasses.replace(EXECUTOR, require_robot_ready=False), None)
     try:
         assert backend.wrench() is None
         trajectory = plan_joint_motion(EXECUTOR.home, EXECUTOR.home + 0.05, EXECUTOR.limits, EXECUTOR.joint_names,

@@ -78,12 +78,14 @@ def scenarios(random_objects: int | None, test_cases: pathlib.Path | None, max_c
 
 
 def evaluate(cell: Cell, agent: Agent, scenario_list: Iterable[Scenario], runs: int, seed: int,
-             max_no_change: int = 10, progress=sys.stderr, on_step: OnStep | None = None,
+             max_no_change: int = 10, progress=None, on_step: OnStep | None = None,
              learn_online: bool = False) -> dict[str, list[RunRecord]]:
     """``runs`` test runs per scenario, run i with seed ``seed + i``; a progress line per run.
     ``on_step(record, step, decision)`` after each action (``episode.run_episode``'s hook: a recorder).
     ``learn_online``: the agent learns from each test action (the original VPG's test protocol,
     with the weights reset before every run as always); off, the weights stay as loaded."""
+    # Looked up per call, not bound at import: a caller (or pytest) may have replaced sys.stderr since.
+    progress = sys.stderr if progress is None else progress
     scenario_list = list(scenario_list)
     records: dict[str, list[RunRecord]] = {}
     total = len(scenario_list) * runs

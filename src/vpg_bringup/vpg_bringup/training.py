@@ -108,8 +108,10 @@ def plot_training(rows: list[dict], path: pathlib.Path, window: int = 200) -> No
 class ProgressBar:
     """``[####----] 120/2500 80.1 it/min ETA 29.7 min`` on one line of stderr."""
 
-    def __init__(self, total: int, first_iteration: int, deadline: Optional[float], stream=sys.stderr):
-        self.total, self.first, self.deadline, self.stream = total, first_iteration, deadline, stream
+    def __init__(self, total: int, first_iteration: int, deadline: Optional[float], stream=None):
+        # sys.stderr looked up now, not at import: it may have been replaced since (pytest does).
+        self.total, self.first, self.deadline = total, first_iteration, deadline
+        self.stream = sys.stderr if stream is None else stream
         self.started = time.monotonic()
 
     def update(self, iteration: int) -> None:

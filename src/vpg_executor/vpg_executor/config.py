@@ -110,6 +110,10 @@ class ExecutorConfig:
     # Refuse a guarded motion when no wrench has arrived (a real cell without force sensing would
     # otherwise descend blind).
     require_wrench: bool = True
+    # Move only while the UR driver reports the program running, robot mode RUNNING and safety
+    # mode NORMAL; any stop latches "needs operator" until /vpg/rearm (robot_ready.py). Off only
+    # for a driver without the io_and_status_controller.
+    require_robot_ready: bool = True
     # Half size of the heightmap window (metres) whose maximum is the "local top" under the tool.
     local_top_radius_m: float = 0.01
     # The policy's rotations (policy_node's num_rotations, the same on every cell): a goal's

@@ -21,6 +21,7 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rcl_interfaces.msg import SetParametersResult
+from std_srvs.srv import Trigger
 from vpg_interfaces.action import ExecutePrimitive
 from vpg_interfaces.msg import Heightmap, PrimitivePhase, Transition
 from vpg_interfaces.srv import SelectAction
@@ -28,7 +29,10 @@ from vpg_interfaces.srv import SelectAction
 from vpg_perception.cell_config import CellConfig, builtin_cell_parameters
 
 from .config import ExecutorConfig
+from .kinematics import URKinematics
+from .motion import check_velocity_limit
 from .recorder import McapRecorder
+from .robot_ready import REARM_SERVICE
 from .ros_motion import ControlMsgsBackend, RosTopicBackend
 from .ros_recording import DEFAULT_RECORD_TOPICS, TopicRecorder
 from .step_runner import PHASE_TOPIC, StepRunner
@@ -56,6 +60,11 @@ class ExecutorNode(Node):
         self.add_on_set_parameters_callback(self.parameters_callback)
         self.config = ExecutorConfig.from_parameters(values)
         self.cell = CellConfig.from_parameters(values, source="executor_node parameters")
+        # A wrong ur_type, a bad calibration file or a speed the arm cannot do fails here, at
+        # launch, rather than inside the first goal.
+        kinematics = URKinematics.for_cell(self.cell, self.config.joint_position_limits)
+        check_velocity_limit(kinematics, self.config.joint_velocity_limit)
+        self.get_logger().info(f"arm: {kinematics.model.describe()}")
         self.group = ReentrantCallbackGroup()
         self.transition_pub = self.create_publisher(Transition, "/vpg/transitions", 10)
         # A dozen phases a primitive, all of them kept for a late reader or a busy recorder.
@@ -75,6 +84,7 @@ class ExecutorNode(Node):
         self.action_server = ActionServer(self, ExecutePrimitive, "/vpg/execute", self.execute_callback,
                                           goal_callback=self.goal_callback, cancel_callback=self.cancel_callback,
                                           callback_group=self.group)
+        self.create_service(Trigger, REARM_SERVICE, self.rearm_callback, callback_group=self.group)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(1.0, self.diagnostics_callback, callback_group=self.group)
         self.stop_event = threading.Event()
@@ -114,12 +124,25 @@ class ExecutorNode(Node):
                   "joint_states": self.backend.has_state(), "wrench": self.backend.wrench() is not None}
         if self.recording is not None:
             values["recorder_dropped"] = self.recording.recorder.stats.total_dropped
-        status = DiagnosticStatus(level=DiagnosticStatus.OK if runner.last_ok else DiagnosticStatus.WARN, name="executor_node",
-                                  message=runner.last_message, hardware_id="ur5_rg2",
+        needed = self.backend.operator_needed()
+        values["needs_operator"] = needed is not None
+        level, message = DiagnosticStatus.OK if runner.last_ok else DiagnosticStatus.WARN, runner.last_message
+        if self.backend.robot is not None:
+            robot = self.backend.robot.status()
+            values.update({"program_running": robot.program_running, "robot_mode": robot.robot_mode,
+                           "safety_mode": robot.safety_mode, "speed_scaling": robot.speed_scaling})
+        if needed is not None:
+            level, message = DiagnosticStatus.ERROR, f"needs operator: {needed}; call {REARM_SERVICE}"
+        status = DiagnosticStatus(level=level, name="executor_node", message=message, hardware_id=f"{self.cell.ur_type}_rg2",
                                   values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self.diagnostics_pub.publish(msg)
+
+    def rearm_callback(self, request, response):
+        response.success, response.message = self.backend.rearm()
+        self.get_logger().info(f"{REARM_SERVICE}: {response.message}")
+        return response
 
     def goal_callback(self, goal_request) -> GoalResponse:
         if self.runner.busy.locked():

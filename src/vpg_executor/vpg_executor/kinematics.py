@@ -23,13 +23,18 @@ from typing import Sequence
 
 import numpy as np
 
-from vpg_perception.ur_types import RobotModel, model_for_cell, nominal_model
+from vpg_perception.ur_types import MAX_CALIBRATION_DEVIATION_M, RobotModel, model_for_cell, nominal_model
 
 TWO_PI = 2.0 * math.pi
 _NOMINAL_UR5 = nominal_model("ur5")
 # Newton refinement on a calibrated chain: stop below this error (m and rad), give up after this many steps.
 _REFINE_TOLERANCE = 1e-12
-_REFINE_STEPS = 12
+_REFINE_STEPS = 20
+# How far (m) out of the nominal reach a calibrated target may lie and still get seeds: as far as
+# a calibration may move tool0 (ur_types refuses files that move it more).
+_SEED_SLACK = MAX_CALIBRATION_DEVIATION_M
+# Seeds at a straight elbow (or a wrist clamped at its boundary) are bent this much (rad) first.
+_SEED_BEND = 0.05
 
 
 class IKError(ValueError):
@@ -200,9 +205,11 @@ class URKinematics:
         """Every IK solution (K <= 8, 6) in (-pi, pi] for a tool0 pose (4x4); raises IKError when
         there is none. Nominal: the closed form. Calibrated: its solutions for the nominal arm,
         refined on the calibrated chain (those that do not converge are dropped)."""
-        solutions = self._analytic_solutions(target)
         if self._gh is None:
-            return solutions
+            return self._analytic_solutions(target)
+        # A calibrated arm reaches a few millimetres beyond (or short of) the nominal one: seeds at
+        # the nominal boundary (straight elbow, wrist over the base axis) are refined like the others.
+        solutions = self._analytic_solutions(target, slack=_SEED_SLACK)
         refined = self._refine(solutions, target)
         if len(refined) == 0:
             raise IKError(f"tool0 target {np.round(target[:3, 3], 4).tolist()}: none of the {len(solutions)} nominal "
@@ -210,15 +217,18 @@ class URKinematics:
                           "singularity); choose another pose")
         return np.arctan2(np.sin(refined), np.cos(refined))
 
-    def _analytic_solutions(self, target: np.ndarray) -> np.ndarray:
+    def _analytic_solutions(self, target: np.ndarray, slack: float = 0.0) -> np.ndarray:
         """The closed form on the nominal table. Plain float arithmetic: for 8 small branches it
-        beats numpy's per-call overhead several times over."""
+        beats numpy's per-call overhead several times over. ``slack`` (> 0 only for seeds): targets
+        this far (m) out of reach are solved at the reach boundary."""
         t = self.model.ur_type
         d1, _, _, d4, d5, d6 = t.d
         a2, a3 = t.a[1], t.a[2]
         (r00, r01, r02, px), (r10, r11, r12, py), (r20, r21, r22, pz) = target[:3].tolist()
         wx, wy = px - d6 * r02, py - d6 * r12
         radius = math.hypot(wx, wy)
+        if slack and abs(d4) - slack <= radius < abs(d4):
+            radius = abs(d4)
         if radius < abs(d4):
             raise IKError(f"wrist centre ({wx:.4f}, {wy:.4f}) lies within {d4} m of the base z axis "
                           "(the shoulder cannot reach it); move the target away from the base axis")
@@ -229,10 +239,12 @@ class URKinematics:
         for theta1 in (psi + phi + math.pi / 2, psi - phi + math.pi / 2):
             s1, c1 = math.sin(theta1), math.cos(theta1)
             cos5 = (px * s1 - py * c1 - d4) / d6
-            if abs(cos5) > 1.0 + 1e-9:
+            if abs(cos5) > 1.0 + 1e-9 + slack / abs(d6):
                 continue
             wrist_reachable = True
             acos5 = math.acos(max(-1.0, min(1.0, cos5)))
+            if slack and abs(cos5) > 1.0:
+                acos5 = min(max(acos5, _SEED_BEND), math.pi - _SEED_BEND)
             for theta5 in (acos5, -acos5):
                 s5, c5 = math.sin(theta5), math.cos(theta5)
                 # At the wrist singularity (sin theta5 = 0) theta6 is free: keep 0.
@@ -253,12 +265,15 @@ class URKinematics:
                 p14x, p14y = c1 * x4 + s1 * y4, z4
                 reach = math.hypot(p14x, p14y)
                 cos3 = (reach * reach - a2 * a2 - a3 * a3) / (2.0 * a2 * a3)
-                if abs(cos3) > 1.0 + 1e-9:
+                if abs(cos3) > 1.0 + 1e-9 and not (slack and abs(abs(a2) - abs(a3)) - slack <= reach
+                                                   <= abs(a2) + abs(a3) + slack):
                     shortest_reach = reach if shortest_reach is None else min(shortest_reach, reach)
                     continue
                 # First column of R14 = R01^T R04[:, 0] gives theta2 + theta3 + theta4.
                 theta234 = math.atan2(r04[2][0], c1 * r04[0][0] + s1 * r04[1][0])
                 acos3 = math.acos(max(-1.0, min(1.0, cos3)))
+                if slack and acos3 < _SEED_BEND:
+                    acos3 = _SEED_BEND  # off the straight elbow, where Newton has no direction to go
                 for theta3 in (acos3, -acos3):
                     theta2 = math.atan2(p14y, p14x) - math.atan2(a3 * math.sin(theta3), a2 + a3 * math.cos(theta3))
                     solutions.append([theta1, theta2, theta3, theta234 - theta2 - theta3, theta5, theta6])

@@ -35,6 +35,7 @@ from trajectory_msgs.msg import JointTrajectoryPoint
 from .config import ExecutorConfig
 from .force_guard import ForceGuard, is_free
 from .motion import Cancelled, ContactStop, MotionError
+from .robot_ready import REARM_SERVICE, RobotNotReady, ScaledClock
 from .trajectory import ExecutionWatch, PlannedTrajectory, plan_stop
 
 TRAJECTORY_TOPIC = "/scaled_joint_trajectory_controller/joint_trajectory"
@@ -51,6 +52,8 @@ WRENCH_BUFFER = 1000
 # A guarded motion that has fed its guard no sample this long (node clock) after its start is
 # blind (the sensor stopped, or its stamps lag the node clock: use_sim_time differs): stopped.
 WRENCH_SILENCE_S = 1.0
+# The one point that replaces a trajectory a protective stop paused is due this long after Play.
+HOLD_TIME_S = 0.1
 # After a contact stop the braking trajectory has run its course this long after its end (node
 # clock), also when the contact keeps the arm from its last sample.
 BRAKE_SETTLE_S = 0.1
@@ -145,6 +148,11 @@ class RosTopicBackend:
         self._wrench_node = rclpy.create_node(f"_{node.get_name()}_wrench", context=node.context,
                                               start_parameter_services=False)
         self._wrench_node.create_subscription(WrenchStamped, WRENCH_TOPIC, self.wrench_callback, WRENCH_QOS)
+        # The safety gate's status topics share that thread: a stop is seen within one callback.
+        self.robot = None
+        if config.require_robot_ready:
+            from .ros_robot_status import RobotStatusMonitor
+            self.robot = RobotStatusMonitor(self._wrench_node)
         self._wrench_executor = SingleThreadedExecutor(context=node.context)
         self._wrench_executor.add_node(self._wrench_node)
         self._wrench_thread = threading.Thread(target=self._spin_wrench, name="wrench", daemon=True)
@@ -197,6 +205,48 @@ class RosTopicBackend:
         with self._lock:
             return None if self._wrench is None else self._wrench.copy()
 
+    def check_ready(self, label: str) -> None:
+        """Raise RobotNotReady (nothing sent) while the robot may not move or an operator is needed."""
+        if self.robot is not None:
+            self.robot.check(label)
+
+    def operator_needed(self) -> str | None:
+        """Why the executor waits for an operator's /vpg/rearm, or None."""
+        return None if self.robot is None else self.robot.latch.reason
+
+    def rearm(self) -> tuple[bool, str]:
+        if self.robot is None:
+            return True, "nothing to re-arm: require_robot_ready is false"
+        return self.robot.rearm()
+
+    def _robot_stopped(self, label: str) -> RobotNotReady | None:
+        """The error ending ``label`` when the robot stopped under it (latched), or None."""
+        why = None if self.robot is None else self.robot.stop_reason()
+        if why is None:
+            return None
+        if self.robot.status().program_running:
+            # A protective or safeguard stop only pauses the program, and on Play the controller
+            # would carry on with the interrupted trajectory. It is replaced by a hold where the arm
+            # is, so that Play moves nothing (a stopped program has dropped its trajectory itself).
+            self._hold_here()
+        return RobotNotReady(f"{label} ended: {why}. The driver holds the arm; nothing more is sent until an "
+                             f"operator calls {REARM_SERVICE}")
+
+    def _hold_here(self) -> None:
+        with self._lock:
+            q = None if self._joints is None else self._joints.copy()
+        if q is None:
+            return
+        msg = JointTrajectoryMsg()
+        msg.joint_names = list(self.config.joint_names)
+        sec, nanosec = divmod(int(round(HOLD_TIME_S * 1e9)), 1_000_000_000)
+        msg.points.append(JointTrajectoryPoint(positions=q.tolist(), velocities=[0.0] * len(q),
+                                               time_from_start=Duration(sec=sec, nanosec=nanosec)))
+        self.trajectory_pub.publish(msg)
+
+    def _scaling(self) -> float | None:
+        return None if self.robot is None else self.robot.scaling()
+
     def _check_wrench(self, trajectory: PlannedTrajectory, guard: ForceGuard | None) -> None:
         """A guard with a limit needs the sensor: refused (MotionError) before anything is sent when
         no wrench ever came and ``require_wrench`` is set."""
@@ -245,7 +295,7 @@ class RosTopicBackend:
         from guarded speed took 130 ms and pressed a neighbour with 55-63 N meanwhile)."""
         with self._lock:
             q = self._free_q.copy() if self._free_q is not None else None
-        if q is None:
+        if q is None or (self.robot is not None and self.robot.stop_reason() is not None):
             self._stop()
             return
         msg = JointTrajectoryMsg()
@@ -294,22 +344,33 @@ class RosTopicBackend:
         with self._lock:
             qd = self._velocities.copy()
         stop = plan_stop(q, qd, self.config.limits, self.config.joint_names, self.config.sample_period_s)
-        self.trajectory_pub.publish(to_msg(stop))
+        # A robot that stopped brakes itself: only the hold that keeps Play from resuming the
+        # interrupted trajectory goes to it (``_robot_stopped``).
+        if self.robot is None or self.robot.stop_reason() is None:
+            self.trajectory_pub.publish(to_msg(stop))
+        elif self.robot.status().program_running:
+            self._hold_here()
         return stop
 
     def execute(self, trajectory: PlannedTrajectory, should_stop: Callable[[], bool],
                 guard: ForceGuard | None = None) -> None:
+        self.check_ready(trajectory.label)
         self._check_wrench(trajectory, guard)
         cursor = self._wrench_cursor()
         start_s = self.now_s()
         self.trajectory_pub.publish(to_msg(trajectory))
-        watch = ExecutionWatch(trajectory, start_s, self.config.goal_tolerance_rad,
-                               self.config.goal_time_tolerance_s)
-        wall_deadline = time.monotonic() + 3.0 * (trajectory.duration_s + self.config.goal_time_tolerance_s) + 10.0
+        # Deadlines in trajectory time, which the scaled controller advances by the speed scaling:
+        # a slow slider or a pause does not time a motion out (nor the wall-clock guard).
+        scaled, scaled_wall = ScaledClock(start_s), ScaledClock(time.monotonic())
+        watch = ExecutionWatch(trajectory, 0.0, self.config.goal_tolerance_rad, self.config.goal_time_tolerance_s)
+        wall_budget_s = 3.0 * (trajectory.duration_s + self.config.goal_time_tolerance_s) + 10.0
         while True:
             if should_stop():
                 self._stop()
                 raise Cancelled(f"cancelled during {trajectory.label}; arm stopped")
+            stopped = self._robot_stopped(trajectory.label)
+            if stopped is not None:
+                raise stopped
             tripped, cursor = self._feed(guard, start_s, cursor)
             if tripped:
                 raise self._brake_on_contact(trajectory, guard, start_s, cursor)
@@ -318,10 +379,11 @@ class RosTopicBackend:
                 raise self._blind_error(trajectory, start_s)
             with self._lock:
                 q = None if self._joints is None else self._joints.copy()
-            status = watch.update(self.now_s(), q)
+            scaling = self._scaling()
+            status = watch.update(scaled.advance(self.now_s(), scaling), q)
             if status.state == "succeeded":
                 return
-            if status.state == "aborted" or time.monotonic() > wall_deadline:
+            if status.state == "aborted" or scaled_wall.advance(time.monotonic(), scaling) > wall_budget_s:
                 self._stop()
                 raise MotionError(status.reason or f"{trajectory.label}: the clock stopped (no /clock?) before the "
                                                     "motion ended; arm stopped")
@@ -330,6 +392,7 @@ class RosTopicBackend:
     def command_gripper(self, width_m: float, should_stop: Callable[[], bool]) -> float:
         """Publish the width, then wait (in the gripper's own state stamps, so a slow simulator is
         no problem) until the width is at the target or has stalled on an object for 0.15 s."""
+        self.check_ready("gripper command")
         with self._lock:
             self._width_history.clear()
         self.gripper_pub.publish(Float64MultiArray(data=[float(width_m)]))
@@ -393,6 +456,7 @@ class ControlMsgsBackend(RosTopicBackend):
                 guard: ForceGuard | None = None) -> None:
         if not self._follow.wait_for_server(timeout_sec=2.0):
             raise MotionError("FollowJointTrajectory server not found; is the UR driver running?")
+        self.check_ready(trajectory.label)
         self._check_wrench(trajectory, guard)
         feed = {"cursor": self._wrench_cursor(), "tripped": False}
         start_s = self.now_s()

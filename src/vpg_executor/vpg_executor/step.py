@@ -23,6 +23,7 @@ from . import primitives, rewards
 from .config import ExecutorConfig
 from .kinematics import IKError, rotation_angle_between, top_down_rotation
 from .motion import Arm, Cancelled, MotionError, SafetyError
+from .robot_ready import RobotNotReady
 from .trajectory import TrajectoryError
 
 LOG = logging.getLogger(__name__)
@@ -279,6 +280,11 @@ def execute_step(arm: Arm, cell: CellConfig, config: ExecutorConfig, request: Pr
         recovered = recover(arm.with_stop(recovery_should_stop), cell, config, settle=True)
         return StepResult(False, f"{name} {error}, " + ("then sent home" if recovered else "not home (see the log)"),
                           request, before, cancelled=True, recovered=recovered, failed_max_force_n=arm.max_force_n)
+    except RobotNotReady as error:
+        # The robot stopped or may not move: recovering would be motion sent to it. It stays put.
+        LOG.error("%s at (%.3f, %.3f): %s", name, x, y, error)
+        return StepResult(False, f"{name} failed: {error}", request, before, recovered=False,
+                          failed_max_force_n=arm.max_force_n)
     except FAILURES as error:
         LOG.warning("%s at (%.3f, %.3f) failed: %s", name, x, y, error)
         recovered = recover(arm, cell, config)

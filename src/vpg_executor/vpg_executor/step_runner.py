@@ -262,10 +262,17 @@ class StepRunner:
     def autonomous_loop(self, client, stop_event: threading.Event, explore: bool, max_actions: int,
                         policy_timeout_s: float) -> None:
         """Heightmap -> /vpg/select_action -> execute -> Transition, until stopped; every failure is
-        logged and the loop goes on."""
+        logged and the loop goes on, except that it waits while an operator is needed."""
         done = 0
         while not stop_event.is_set() and (max_actions <= 0 or done < max_actions):
             try:
+                needed = self.backend.operator_needed()
+                if needed is not None:
+                    # No decision is asked for, so none waits to be sent when the robot comes back.
+                    self.log.warning(f"autonomous loop waiting for an operator ({needed}); call /vpg/rearm once "
+                                     "the cell is safe", throttle_duration_sec=10.0)
+                    stop_event.wait(0.5)
+                    continue
                 if not client.wait_for_service(timeout_sec=1.0):
                     self.log.warning("waiting for /vpg/select_action (policy_node not running?)",
                                      throttle_duration_sec=10.0)

@@ -19,13 +19,13 @@ import pybullet
 
 from vpg_perception.calibration_target import CheckerboardTarget
 from vpg_perception.cell_config import CellConfig, find_config_dir, read_node_parameters
+from vpg_perception.ur_types import model_for_cell
 from vpg_sim_bridge.bullet_connect import direct_client
 from vpg_sim_bridge.camera import RenderSettings, matrix_to_quaternion
 from vpg_sim_bridge.contacts import ContactSample, flange_wrench, robot_contacts
 from vpg_sim_bridge.gripper import Gripper
 from vpg_sim_bridge.objects import BlockAsset, load_block_asset
 from vpg_sim_bridge.renderer import MirrorObject, MirrorRenderer, VisualSnapshot
-from vpg_perception.ur_types import model_for_cell
 from vpg_sim_bridge.robot_urdf import UR5_JOINT_NAMES, GripperGeometry, ur5_rg2_urdf
 from vpg_sim_bridge.scenes import DEFAULT_MAX_OBJECTS, DropSettings, ScenePlan, plan_scene
 from vpg_sim_bridge.test_cases import PlacedObject, load_frame_fit
@@ -120,7 +120,12 @@ class SimCell:
         self._generation = 0
         self._objects: list[_Object] = []
         self._trajectory: FollowedTrajectory | None = None
-        self._trajectory_start_s = 0.0
+        # Trajectory time in steps of time_step_s: each step adds trajectory_time_scale, as the UR's
+        # scaled_joint_trajectory_controller advances by period x speed scaling (sim_node sets it).
+        self._trajectory_steps = 0.0
+        self.trajectory_time_scale = 1.0
+        # hold_position() pins the arm where it is until trajectory time moves again.
+        self._holding = False
         self._steps = 0
         self._build_world()
 
@@ -302,11 +307,15 @@ class SimCell:
     def step(self, n: int = 1) -> None:
         """Advance physics ``n`` steps of ``time_step_s``, driving an active trajectory."""
         for _ in range(int(n)):
-            if self._trajectory is not None:
-                q, qd = self._trajectory.sample(self.sim_time_s + self.time_step_s - self._trajectory_start_s)
-                self._command_arm(q, qd)
-                if self.sim_time_s - self._trajectory_start_s >= self._trajectory.duration_s:
+            scale = self.trajectory_time_scale
+            if self._trajectory is not None and not (self._holding and scale <= 0):
+                self._holding = False
+                ahead = self._trajectory_steps + scale
+                q, qd = self._trajectory.sample(ahead * self.time_step_s)
+                self._command_arm(q, qd * scale)
+                if self._trajectory_steps * self.time_step_s >= self._trajectory.duration_s:
                     self._trajectory = None
+                self._trajectory_steps = ahead
             self._p.stepSimulation()
             self._steps += 1
 
@@ -347,7 +356,19 @@ class SimCell:
         Raises TrajectoryRejected (nothing moves) on bad shapes, times or points past the limits.
         """
         self._trajectory = make_trajectory(self.joint_positions(), times_s, positions, self.limits, velocities)
-        self._trajectory_start_s = self.sim_time_s
+        self._trajectory_steps = 0.0
+        self._holding = False
+
+    def stop_trajectory(self) -> None:
+        """Drop the running trajectory and hold the arm where it is (a deactivated controller)."""
+        self._trajectory = None
+        self.hold_position()
+
+    def hold_position(self) -> None:
+        """Hold the arm where it is now; a running trajectory stays, paused, until trajectory time
+        moves again (trajectory_time_scale > 0), then goes on from where it stopped."""
+        self._holding = True
+        self._command_arm(self.joint_positions(), np.zeros(len(self._arm_joints)))
 
     @property
     def trajectory_active(self) -> bool:

@@ -8,7 +8,8 @@ from vpg_perception.cell_config import builtin_cell_parameters
 SHARED_PARAMETERS = ("workspace", "heightmap_resolution", "camera_pose", "camera_intrinsics", "camera_width",
                      "camera_height", "table_height", "drop_position", "tool_length", "joint_names",
                      "joint_position_limits", "joint_velocity_limit", "home_joint_positions",
-                     "calibration_squares", "calibration_square_m", "calibration_target_offset")
+                     "calibration_squares", "calibration_square_m", "calibration_target_offset", "ur_type",
+                     "ur_calibration_file")
 
 # sim_node's own parameters (mirrored in the sim_node section of config/sim_cell.yaml).
 NODE_DEFAULTS = {

@@ -15,6 +15,15 @@ robot goes out on /force_torque_sensor_broadcaster/wrench as the UR driver's bro
 SystemDefaultsQoS), and the ground-truth contact list on /sim/contacts (reliable, keep last 100, so
 a recorder misses none). Each is computed only while someone subscribes to it.
 
+UR driver stand-in (docs/ur_driver_standin.md; ROS side in ur_driver_standin, the state machine in
+ur_driver_state, names, types and QoS in vpg_perception.ur_driver_interface): the io_and_status_controller
+topics robot_program_running, robot_mode and safety_mode (latched, on change), the speed scaling in
+percent at ``clock_rate_hz`` (the broadcaster's 100 Hz), trajectory time scaled by it, topic trajectories
+dropped while the program is not running, the dashboard_client Trigger services, and a protective stop
+when the contact force passes ``protective_stop_force_n``. Test hooks, settable at run time:
+``speed_slider_percent``, ``safety_mode`` and ``robot_mode`` (commands, as from the pendant or a
+safeguard; the state itself is on the topics).
+
 Shutdown (SIGINT, SIGTERM): the loop stops, then the camera thread, then the executor, and only then
 is the ROS context shut down, so nothing publishes on a dead context.
 """
@@ -49,10 +58,14 @@ from vpg_sim_bridge import ros_messages as conv
 from vpg_sim_bridge.camera import oblique_camera_pose
 from vpg_sim_bridge.camera_stream import CameraStream
 from vpg_sim_bridge.cell import SimCell, TrajectoryRejected
+from vpg_sim_bridge.contacts import force_magnitude
 from vpg_sim_bridge.node_params import NODE_DEFAULTS, TEST_CASE_ROOTS, TRUE_CAMERA_POSE, shared_defaults
 from vpg_sim_bridge.scenes import ScenePlan
 from vpg_sim_bridge.sim_runner import RunnerSettings, SimRunner
 from vpg_sim_bridge.test_cases import shipped_test_case_roots
+from vpg_sim_bridge.ur_driver_standin import PARAMETERS as STANDIN_PARAMETERS, UrDriverStandIn
+
+STANDIN_RUNTIME = {name for name, (_, _, runtime) in STANDIN_PARAMETERS.items() if runtime}
 
 WRENCH_TOPIC = "/force_torque_sensor_broadcaster/wrench"
 CONTACTS_TOPIC = "/sim/contacts"
@@ -63,7 +76,8 @@ WRENCH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=R
 # Ground truth for checks after the fact: deep enough that a recorder that falls behind loses none.
 CONTACTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
-# sim_node's own parameters beyond NODE_DEFAULTS (config/sim_cell.yaml's sim_node section).
+# sim_node's own parameters beyond NODE_DEFAULTS (config/sim_cell.yaml's sim_node section): the UR
+# driver stand-in's are in ur_driver_standin.PARAMETERS.
 
 
 class QueuedReset:
@@ -166,17 +180,29 @@ class SimNode(Node):
                                  self.trajectory_callback, 10)
         self.create_subscription(Float64MultiArray, "/onrobot/finger_width_controller/commands", self.gripper_callback, 10)
         self.create_service(ResetScene, "/sim/reset", self.reset_callback)
+        self.ur = UrDriverStandIn(self, self.cell)
         self.add_on_set_parameters_callback(self.parameters_callback)
 
     def parameters_callback(self, params) -> SetParametersResult:
+        checked = []
         for param in params:
-            if param.name != "real_time_factor":
+            if param.name == "real_time_factor":
+                if isinstance(param.value, bool) or not isinstance(param.value, (int, float)) or param.value < 0:
+                    return SetParametersResult(successful=False, reason="real_time_factor must be >= 0 (0 = unlimited)")
+                checked.append((param.name, float(param.value)))
+            elif param.name in STANDIN_RUNTIME:
+                try:
+                    checked.append((param.name, self.ur.check_parameter(param.name, param.value)))
+                except ValueError as error:
+                    return SetParametersResult(successful=False, reason=str(error))
+            else:
                 return SetParametersResult(successful=False, reason=f"{param.name} is read at start-up only; "
                                                                     "restart sim_node to change it")
-            if not isinstance(param.value, (int, float)) or param.value < 0:
-                return SetParametersResult(successful=False, reason="real_time_factor must be >= 0 (0 = unlimited)")
-        for param in params:
-            self.commands.put(lambda v=float(param.value): self.runner.set_real_time_factor(v))
+        for name, value in checked:
+            if name == "real_time_factor":
+                self.commands.put(lambda v=value: self.runner.set_real_time_factor(v))
+            else:
+                self.ur.apply_parameter(name, value)
         return SetParametersResult(successful=True)
 
     def trajectory_callback(self, msg: JointTrajectory) -> None:
@@ -187,6 +213,11 @@ class SimNode(Node):
             return
 
         def start():
+            if not self.ur.trajectory_allowed():
+                # The real controller is inactive (controller_stopper) and drops it without a word.
+                self.get_logger().info("trajectory dropped: the robot program is not running, so the scaled "
+                                       "trajectory controller is inactive (as on the real robot, nothing answers)")
+                return
             try:
                 self.cell.start_trajectory(times, positions, velocities)
             except TrajectoryRejected as error:
@@ -233,10 +264,12 @@ class SimNode(Node):
                     self.commands.get_nowait()()
                 except queue.Empty:
                     break
+            self.ur.sync()
             due = self.runner.tick()
             stamp = conv.sim_time_msg(self.cell.sim_time_s)
             if due.clock:
                 self.clock_pub.publish(Clock(clock=stamp))
+                self.ur.publish_speed_scaling()
             if due.joint_states:
                 self.joint_pub.publish(conv.joint_state(stamp, self.joint_names, self.cell.joint_positions(),
                                                         self.cell.joint_velocities()))
@@ -247,7 +280,8 @@ class SimNode(Node):
                 self.scene_pub.publish(conv.scene_state(stamp, states, self.objects_now))
                 self.diagnostics_pub.publish(conv.diagnostics(stamp, self.get_name(), {
                     "sim_time_s": f"{self.cell.sim_time_s:.3f}", "real_time_factor": f"{self.runner.measured_factor():.2f}",
-                    "frames_published": self.camera.published, "frames_skipped": self.camera.skipped}))
+                    "frames_published": self.camera.published, "frames_skipped": self.camera.skipped,
+                    **self.ur.diagnostics()}))
             if due.wrench:
                 self.publish_contact(stamp)
             if due.camera and self.camera.wanted():
@@ -255,10 +289,16 @@ class SimNode(Node):
             self.runner.pace()
 
     def publish_contact(self, stamp) -> None:
-        """The wrench and the contact list at the current physics state, each only while subscribed
-        (a reading costs a PyBullet contact query; the loop has 4 ms a step)."""
-        if self.wrench_pub.get_subscription_count():
-            self.wrench_pub.publish(conv.wrench_stamped(stamp, self.cell.wrench()))
+        """The wrench (also the protective stop's input) and the contact list at the current physics
+        state; each goes out only while subscribed (a reading costs a PyBullet contact query; the loop
+        has 4 ms a step), and the wrench is read at all only when one of the two needs it."""
+        guarded = self.ur.guards_force
+        if guarded or self.wrench_pub.get_subscription_count():
+            wrench = self.cell.wrench()
+            if guarded:
+                self.ur.check_force(force_magnitude(wrench))
+            if self.wrench_pub.get_subscription_count():
+                self.wrench_pub.publish(conv.wrench_stamped(stamp, wrench))
         if self.contacts_pub.get_subscription_count():
             self.contacts_pub.publish(conv.contact_state(stamp, self.cell.contacts()))
 
