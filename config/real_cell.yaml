@@ -38,6 +38,12 @@
     # The robot's factory calibration, extracted once with ur_calibration (docs/ur_types.md); "" = the
     # nominal table (millimetres off). Give an absolute path.
     ur_calibration_file: ""
+    # Frames (as in sim_cell.yaml): "base", the UR controller's base frame (tcp_pose_broadcaster's;
+    # ur_description's base_link turned pi about z), and realsense2_camera's colour optical frame.
+    # Start realsense2_camera with publish_tf:=false: heightmap_node publishes base -> camera_frame
+    # from camera_pose on /tf_static, and a frame may have only one parent (docs/calibration.md).
+    robot_frame: base
+    camera_frame: camera_color_optical_frame
 
 # The executor on the real UR5 + RG2: the same names as in sim_cell.yaml, gentler motion.
 executor_node:
@@ -87,9 +93,12 @@ executor_node:
     gripper_timeout_s: 3.0
     goal_tolerance_rad: 0.01
     goal_time_tolerance_s: 2.0
+    # FollowJointTrajectory: the controller aborts when a joint is this far off its path (rad).
+    path_tolerance_rad: 0.1
     heightmap_timeout_s: 10.0
     policy_timeout_s: 60.0
-    trajectory_interface: topic
+    # "auto": the UR driver's FollowJointTrajectory when found at start, else the topic (warned).
+    trajectory_interface: auto
     record_topics: [/camera/camera/color/image_raw, /camera/camera/aligned_depth_to_color/image_raw,
                     /camera/camera/color/camera_info, /vpg/heightmap, /joint_states, /onrobot/joint_states,
                     /scaled_joint_trajectory_controller/joint_trajectory,
@@ -100,7 +109,7 @@ executor_node:
 # the tool before the first run, and try the grid with --dry-run at reduced speed.
 vpg_calibrate:
   ros__parameters:
-    # TCP grid (base_link, m) on the base side of the workspace, tool down, board turned away from the arm.
+    # TCP grid (base, m) on the base side of the workspace, tool down, board turned away from the arm.
     grid_x_m: [0.33, 0.47]
     grid_y_m: [-0.12, 0.12]
     grid_z_m: [-0.205, -0.055]

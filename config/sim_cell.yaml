@@ -6,12 +6,12 @@
 /**:
   ros__parameters:
     use_sim_time: true
-    # Workspace in base_link, metres: x_min x_max y_min y_max z_min z_max (the original VPG
+    # Workspace in base (robot_frame below), metres: x_min x_max y_min y_max z_min z_max (the original VPG
     # simulation workspace; the upstream test cases are written in this frame; table top z = 0).
     workspace: [-0.724, -0.276, -0.224, 0.224, -0.0001, 0.4]
     # Heightmap cell size, metres (0.448 m / 0.002 m = 224 x 224).
     heightmap_resolution: 0.002
-    # Camera pose in base_link from calibration: x y z qx qy qz qw (optical frame, z forward).
+    # Camera pose in base from calibration: x y z qx qy qz qw (optical frame, z forward).
     # Default: 0.7 m straight above the workspace centre, image x along base +x.
     camera_pose: [-0.5, 0.0, 0.7, 1.0, 0.0, 0.0, 0.0]
     # Depth correction from calibration: true depth = depth_scale x camera depth (1.0 = none).
@@ -20,9 +20,9 @@
     camera_intrinsics: [618.62, 618.62, 320.0, 240.0]
     camera_width: 640
     camera_height: 480
-    # Table top height in base_link, metres.
+    # Table top height in base, metres.
     table_height: 0.0
-    # Where grasped objects are released, outside the workspace (base_link, metres).
+    # Where grasped objects are released, outside the workspace (base, metres).
     drop_position: [-0.5, -0.45, 0.25]
     # Distance from tool0 along its z axis to the fingertip centre (RG2 tool centre point), metres.
     tool_length: 0.215
@@ -56,6 +56,14 @@
     # The robot's factory calibration, the YAML ur_calibration's calibration_correction writes ("" =
     # the type's nominal table; a relative path is taken from the working directory).
     ur_calibration_file: ""
+    # Frames (docs/design.md "Frames and units"). robot_frame: the frame every position here is in and
+    # the header frame of heightmaps, actions and transitions: the UR controller's base, which
+    # ur_description calls "base" (its REP-103 "base_link" is turned pi about z: x and y change sign).
+    # camera_frame: the optical frame of the colour images, camera_info and aligned depth
+    # (realsense2_camera: <camera_name>_color_optical_frame); heightmap_node refuses frames stamped
+    # otherwise, and publishes robot_frame -> camera_frame (camera_pose) on /tf_static.
+    robot_frame: base
+    camera_frame: camera_color_optical_frame
 
 # The PyBullet cell (vpg_sim_bridge sim_node). Rates are in simulated time.
 sim_node:
@@ -149,13 +157,17 @@ executor_node:
     # Execution watch on /joint_states: final joint tolerance (rad) and time past the end (s).
     goal_tolerance_rad: 0.02
     goal_time_tolerance_s: 2.0
+    # FollowJointTrajectory: the controller aborts when a joint is this far off its path (rad).
+    path_tolerance_rad: 0.1
     # Run-time switches stay node defaults, not listed here, because a node section in a params file
     # outranks `-p name:=value` on the command line: autonomous (false), explore (true),
     # max_actions (0 = no limit), record (false), record_name (run_<date>_<time>), record_dir (bags).
     heightmap_timeout_s: 10.0
     policy_timeout_s: 60.0
-    # "topic" (default) or "follow_joint_trajectory" (needs control_msgs, not installed here).
-    trajectory_interface: topic
+    # "auto": FollowJointTrajectory when /scaled_joint_trajectory_controller/follow_joint_trajectory is
+    # found within 10 s of start (sim_node serves it), else the topic; "follow_joint_trajectory"
+    # forces the action, "topic" the topic.
+    trajectory_interface: auto
     # Topics recorded to <record_dir>/<record_name>.mcap when record is true.
     record_topics: [/camera/camera/color/image_raw, /camera/camera/aligned_depth_to_color/image_raw,
                     /camera/camera/color/camera_info, /vpg/heightmap, /joint_states, /onrobot/joint_states,
@@ -170,20 +182,23 @@ heightmap_node:
     # Largest colour/depth stamp gap that still pairs, s (the sim stamps both alike; RealSense
     # aligned depth carries the colour frame's stamp). 0 = exact stamps only.
     pairing_tolerance_s: 0.01
-    # Reliable sensor subscriptions keep this many messages per topic (and as many unpaired frames).
+    # The camera subscriptions keep this many messages per topic (and as many unpaired frames).
     sensor_queue_depth: 10
     # A depth frame with returns (finite, > 0) on fewer pixels than this share is refused as blind.
     min_valid_depth_fraction: 0.05
     # At most one warning per this many seconds for rejected input; /diagnostics every period, s.
     warn_throttle_s: 5.0
     diagnostics_period_s: 1.0
-    base_frame: base_link
+    # Reliability of the camera subscriptions: reliable matches this sim_node and realsense2_camera's
+    # default (SYSTEM_DEFAULT) and loses nothing; best_effort also matches a camera set to SENSOR_DATA
+    # but drops what the transport drops. A mismatch is logged and counted (incompatible_qos).
+    camera_qos: reliable
 
 # `vpg calibrate` (vpg_bringup.calibration.cli): the tool grid and the target on the tool. Command-line
 # options override these; only the "/**" camera_pose and depth_scale above are ever written.
 vpg_calibrate:
   ros__parameters:
-    # TCP positions of the grid (base_link, metres: min max) and points per axis; the tool points
+    # TCP positions of the grid (base, metres: min max) and points per axis; the tool points
     # down, turned by tool_yaw_rad so the board (on the tool0 -y side) lies away from the arm.
     grid_x_m: [-0.44, -0.30]
     grid_y_m: [-0.12, 0.12]

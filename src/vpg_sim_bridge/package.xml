@@ -8,6 +8,7 @@
   <license>BSD-2-Clause</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>control_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>ur_dashboard_msgs</exec_depend>
   <exec_depend>vpg_interfaces</exec_depend>

@@ -55,7 +55,7 @@ def action_at(primitive, x, y, rotation):
     row, col = CELL.workspace.xy_to_pixel(x, y, CELL.heightmap_resolution)
     action = Action(primitive=primitive, pixel_row=row, pixel_col=col, rotation_index=rotation,
                     angle=rotation * 2 * math.pi / EXECUTOR.num_rotations)
-    action.pose.header.frame_id = "base_link"
+    action.pose.header.frame_id = "base"
     action.pose.pose.position.x, action.pose.pose.position.y = float(x), float(y)
     return action
 
@@ -275,7 +275,7 @@ BAD_GOALS = [
     (bad("angle", math.nan), "angle nan is not a finite number"),
     (bad("angle", 0.3), "angle 0.3000 rad does not match rotation_index 0"),
     (bad("grasp_depth", -0.01), "grasp_depth -0.01 must be a finite number of metres >= 0"),
-    (bad("pose.header.frame_id", "map"), "pose.header.frame_id 'map' is not 'base_link'"),
+    (bad("pose.header.frame_id", "map"), "pose.header.frame_id 'map' is not 'base'"),
     (bad("pose.pose.position.x", -0.9), "pose.pose.position x, y = -0.9000, 0.0500 m lies outside the workspace"),
     (bad("pose.pose.position.z", math.nan), "pose.pose.position (-0.5, 0.05, nan) holds a non-finite number"),
     # The tool turned a quarter turn about z but pointing up: not a top-down primitive.

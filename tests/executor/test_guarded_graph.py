@@ -77,7 +77,7 @@ def test_the_contact_state_pairs_bodies_links_and_forces():
                                            ContactSample("table", "finger_right", 40.0)])
     assert list(msg.body_names) == ["object_2", "table"]
     assert list(msg.robot_links) == ["finger_left", "finger_right"]
-    assert list(msg.normal_force) == [7.5, 40.0] and msg.header.frame_id == "base_link"
+    assert list(msg.normal_force) == [7.5, 40.0] and msg.header.frame_id == "base"
     assert conv.contact_state(Time(), []).body_names == []
 
 
@@ -183,7 +183,7 @@ def action_at(primitive, x, y, rotation):
     row, col = CELL.workspace.xy_to_pixel(x, y, CELL.heightmap_resolution)
     action = Action(primitive=primitive, pixel_row=row, pixel_col=col, rotation_index=rotation,
                     angle=rotation * 2 * math.pi / EXECUTOR.num_rotations)
-    action.pose.header.frame_id = "base_link"
+    action.pose.header.frame_id = "base"
     action.pose.pose.position.x, action.pose.pose.position.y = float(x), float(y)
     return action
 

@@ -18,10 +18,10 @@ STEP = 2.0 * math.pi / EXECUTOR.num_rotations
 
 
 def policy_request(primitive=Primitive.GRASP, row=100, col=120, rotation=3, **changes):
-    """What policy_node sends: the cell centre, the top-down tool at rotation x 2 pi / 16, base_link."""
+    """What policy_node sends: the cell centre, the top-down tool at rotation x 2 pi / 16, base."""
     angle = rotation * STEP
     x, y = CELL.workspace.pixel_to_xy(row, col, CELL.heightmap_resolution)
-    request = PrimitiveRequest(primitive, row, col, rotation, angle, 0.0, (x, y), "base_link", 0.05,
+    request = PrimitiveRequest(primitive, row, col, rotation, angle, 0.0, (x, y), "base", 0.05,
                                (math.cos(angle / 2.0), math.sin(angle / 2.0), 0.0, 0.0))
     return dataclasses.replace(request, **changes)
 
@@ -57,7 +57,9 @@ def test_good_requests_pass(request_):
     ({"angle_rad": 0.3}, "angle 0.3000", "does not match rotation_index 3"),
     ({"grasp_depth_m": -0.01}, "grasp_depth -0.01", ">= 0"),
     ({"grasp_depth_m": math.nan}, "grasp_depth nan", "finite"),
-    ({"frame_id": "map"}, "pose.header.frame_id 'map'", "base_link"),
+    ({"frame_id": "map"}, "pose.header.frame_id 'map'", "is not 'base'"),
+    # The old stamp (numbers in base, name base_link) must not be turned into (-x, -y): refused, with why.
+    ({"frame_id": "base_link"}, "pose.header.frame_id 'base_link'", "turned pi about z"),
     ({"xy_m": (math.nan, 0.0)}, "pose.pose.position", "non-finite"),
     ({"z_m": math.inf}, "pose.pose.position", "non-finite"),
     ({"xy_m": (-0.9, 0.0)}, "pose.pose.position", "outside the workspace"),

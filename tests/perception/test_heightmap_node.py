@@ -117,7 +117,7 @@ def test_good_frame_gives_the_library_heightmap(node_processes, rclpy_node, with
     data = msg_to_heightmap(msg)
     expected = compute_heightmap(frame.color, frame.depth_m, CELL.camera.intrinsics, CELL.camera.pose_matrix,
                                  CELL.workspace, CELL.heightmap_resolution)
-    assert msg.header.frame_id == "base_link" and data.stamp_ns >= 1_000_000_000
+    assert msg.header.frame_id == "base" and data.stamp_ns >= 1_000_000_000
     assert np.array_equal(data.color, expected[0]) and np.array_equal(data.height, expected[1])
     assert data.workspace == CELL.workspace and data.resolution == CELL.heightmap_resolution
     assert spin_until(rclpy_node, lambda: feed.viewer["color"] and feed.viewer["height"], 10)

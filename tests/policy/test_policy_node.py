@@ -26,7 +26,7 @@ CELL = load_cell_config()
 
 def heightmap_msg(stamp_s, seed=0):
     color, height, _ = block_scene(np.random.default_rng(seed))
-    header = Header(frame_id="base_link", stamp=Time(sec=stamp_s, nanosec=0))
+    header = Header(frame_id="base", stamp=Time(sec=stamp_s, nanosec=0))
     return heightmap_to_msg(color, height, CELL.heightmap_resolution, CELL.workspace, header)
 
 
@@ -92,7 +92,7 @@ def test_select_action_round_trip_and_malformed_input(node_processes, rclpy_node
     assert response.success and action.primitive == 1 and not action.explored
     assert 0 <= action.pixel_row < 224 and 0 <= action.pixel_col < 224 and 0 <= action.rotation_index < 16
     assert math.isclose(action.angle, action.rotation_index * 2 * math.pi / 16)
-    assert action.pose.header.frame_id == "base_link" and action.heightmap_stamp.sec == 5
+    assert action.pose.header.frame_id == "base" and action.heightmap_stamp.sec == 5
     ws = CELL.workspace
     assert ws.x_min <= action.pose.pose.position.x <= ws.x_max and ws.y_min <= action.pose.pose.position.y <= ws.y_max
     assert math.isclose(action.q_value, response.best_grasp_q, rel_tol=1e-5)

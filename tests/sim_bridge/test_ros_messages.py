@@ -38,7 +38,7 @@ def test_stamps_scene_state_and_camera_info():
     assert (stamp.sec, stamp.nanosec) == (12, 345678900)
     state = ObjectPose("object_0", "4.obj", (0.1, 0.2, 0.3), np.array([-0.5, 0.0, 0.025]), np.array([0, 0, 0, 1.0]), True)
     msg = conv.scene_state(stamp, [state], 1)
-    assert msg.objects_in_workspace == 1 and msg.objects[0].mesh == "4.obj" and msg.header.frame_id == "base_link"
+    assert msg.objects_in_workspace == 1 and msg.objects[0].mesh == "4.obj" and msg.header.frame_id == "base"
     assert msg.objects[0].pose.position.z == pytest.approx(0.025)
     from vpg_perception.cell_config import load_cell_config
 

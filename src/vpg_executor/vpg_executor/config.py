@@ -87,6 +87,12 @@ class ExecutorConfig:
     # Execution watch: final joint error tolerance and extra time past the trajectory's end.
     goal_tolerance_rad: float = 0.02
     goal_time_tolerance_s: float = 2.0
+    # FollowJointTrajectory only: the controller aborts a motion (PATH_TOLERANCE_VIOLATED, the arm
+    # holds) once a joint is this far from where the trajectory says it should be. Half the UR
+    # driver's own 0.2 rad: a blocked arm is stopped at about 5 cm of tool travel (0.1 rad at 0.5 m
+    # reach) instead of 10, with room to spare for tracking lag (the sim's peaks at 0.01 rad in a
+    # full-speed grasp; tests/executor/test_follow_joint_trajectory_graph.py checks it stays under half).
+    path_tolerance_rad: float = 0.1
     gripper_timeout_s: float = 2.0
     # Contact guards on the flange wrench (/force_torque_sensor_broadcaster/wrench), newtons: a grasp
     # descent stops once the filtered |F| passes contact_force_limit_n (the fingers may touch nothing
@@ -143,6 +149,10 @@ class ExecutorConfig:
                      "linear_speed_m_s", "linear_acceleration_m_s2", "push_length_m", "gripper_open_width_m"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        for name in ("goal_tolerance_rad", "goal_time_tolerance_s", "path_tolerance_rad"):
+            # 0 would hand the choice back to the controller (goal_time 0: wait for ever).
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         for name in ("contact_force_limit_n", "push_force_limit_n", "guard_start_m", "min_hold_depth_m", "contact_stop_s"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")

@@ -33,7 +33,7 @@ from .kinematics import URKinematics
 from .motion import check_velocity_limit
 from .recorder import McapRecorder
 from .robot_ready import REARM_SERVICE
-from .ros_motion import ControlMsgsBackend, RosTopicBackend
+from .ros_motion import ControlMsgsBackend, make_trajectory_backend
 from .ros_recording import DEFAULT_RECORD_TOPICS, TopicRecorder
 from .step_runner import PHASE_TOPIC, StepRunner
 
@@ -42,7 +42,7 @@ from .step_runner import PHASE_TOPIC, StepRunner
 GOAL_STOP_WAIT_S = 2.0
 
 NODE_PARAMETERS = {"autonomous": False, "explore": True, "max_actions": 0, "heightmap_timeout_s": 10.0,
-                   "policy_timeout_s": 60.0, "trajectory_interface": "topic", "record": False, "record_name": "",
+                   "policy_timeout_s": 60.0, "trajectory_interface": "auto", "record": False, "record_name": "",
                    "record_dir": "bags", "record_topics": DEFAULT_RECORD_TOPICS}
 
 
@@ -96,14 +96,18 @@ class ExecutorNode(Node):
         self.get_logger().info(f"executor ready (autonomous={values['autonomous']}, speed x{self.config.speed_scaling})")
 
     def make_backend(self, interface: str):
-        if interface == "follow_joint_trajectory":
-            try:
-                return ControlMsgsBackend(self, self.config, self.group)
-            except RuntimeError as error:
-                self.get_logger().error(f"{error}")
-        elif interface != "topic":
-            self.get_logger().error(f"trajectory_interface must be 'topic' or 'follow_joint_trajectory', got {interface!r}")
-        return RosTopicBackend(self, self.config, self.group)
+        """The arm backend for ``trajectory_interface``: ``auto`` (FollowJointTrajectory where the
+        driver offers it, else the topic, with a warning), ``follow_joint_trajectory`` or ``topic``.
+        A forced interface that cannot be had stops the node at launch, with the reason."""
+        try:
+            backend, warning = make_trajectory_backend(self, self.config, self.group, interface)
+        except (RuntimeError, ValueError) as error:
+            raise SystemExit(f"executor_node cannot start: {error}") from None
+        if warning:
+            self.get_logger().warning(warning)
+        chosen = "follow_joint_trajectory" if isinstance(backend, ControlMsgsBackend) else "topic"
+        self.get_logger().info(f"arm interface: {chosen} (trajectory_interface: {interface})")
+        return backend
 
     def parameters_callback(self, params) -> SetParametersResult:
         for param in params:

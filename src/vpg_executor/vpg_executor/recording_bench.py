@@ -30,11 +30,13 @@ def _stamp(msg) -> float:
 
 
 def _bag_stamps(path: pathlib.Path) -> dict[str, list[float]]:
-    from mcap_ros2.reader import read_ros2_messages
+    from rosbags.highlevel import AnyReader
 
     stamps: dict[str, list[float]] = {t: [] for t in TOPICS}
-    for message in read_ros2_messages(str(path), topics=list(TOPICS)):
-        stamps[message.channel.topic].append(_stamp(message.ros_msg))
+    with AnyReader([path]) as reader:
+        connections = [c for c in reader.connections if c.topic in stamps]
+        for connection, _, raw in reader.messages(connections=connections):
+            stamps[connection.topic].append(_stamp(reader.deserialize(raw, connection.msgtype)))
     return stamps
 
 

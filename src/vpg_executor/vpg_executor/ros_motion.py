@@ -10,8 +10,10 @@ hidden node and executor thread of its own: rclpy's executors take one message p
 per wake-up, so in the node's busy executor (the recorder, joint states, /clock) a 125 Hz stream
 falls up to its queue's depth behind, and a guard that reads old samples stops late.
 
-Optional adapters for control_msgs actions (FollowJointTrajectory, ParallelGripperCommand) are
-built only where control_msgs is installed; ``control_msgs_available()`` says why not otherwise.
+``ControlMsgsBackend`` drives the arm over the controller's FollowJointTrajectory action instead
+(accept/reject, explicit tolerances, error codes), the default wherever the server exists
+(``trajectory_interface: auto``, ``make_trajectory_backend``); it needs control_msgs
+(src/control_msgs here), and ``control_msgs_available()`` says why not otherwise.
 """
 from __future__ import annotations
 
@@ -25,6 +27,7 @@ import numpy as np
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import WrenchStamped
 import rclpy
+from rclpy.action import ActionClient
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -242,6 +245,10 @@ class RosTopicBackend:
         sec, nanosec = divmod(int(round(HOLD_TIME_S * 1e9)), 1_000_000_000)
         msg.points.append(JointTrajectoryPoint(positions=q.tolist(), velocities=[0.0] * len(q),
                                                time_from_start=Duration(sec=sec, nanosec=nanosec)))
+        self._send(msg)
+
+    def _send(self, msg: JointTrajectoryMsg) -> None:
+        """Replace the running trajectory by ``msg`` (a hold or a brake)."""
         self.trajectory_pub.publish(msg)
 
     def _scaling(self) -> float | None:
@@ -303,7 +310,7 @@ class RosTopicBackend:
         sec, nanosec = divmod(int(round(self.config.contact_stop_s * 1e9)), 1_000_000_000)
         msg.points.append(JointTrajectoryPoint(positions=q.tolist(), velocities=[0.0] * len(q),
                                                time_from_start=Duration(sec=sec, nanosec=nanosec)))
-        self.trajectory_pub.publish(msg)
+        self._send(msg)
 
     def _brake_on_contact(self, trajectory: PlannedTrajectory, guard: ForceGuard, start_s: float,
                           cursor: int) -> ContactStop:
@@ -347,7 +354,7 @@ class RosTopicBackend:
         # A robot that stopped brakes itself: only the hold that keeps Play from resuming the
         # interrupted trajectory goes to it (``_robot_stopped``).
         if self.robot is None or self.robot.stop_reason() is None:
-            self.trajectory_pub.publish(to_msg(stop))
+            self._send(to_msg(stop))
         elif self.robot.status().program_running:
             self._hold_here()
         return stop
@@ -423,74 +430,239 @@ class RosTopicBackend:
             return float(self._width)
 
 
+# --- FollowJointTrajectory ------------------------------------------------------------------------
+
+TRAJECTORY_ACTION = "/scaled_joint_trajectory_controller/follow_joint_trajectory"
+GRIPPER_ACTION = "/onrobot/gripper_action"
+TRAJECTORY_INTERFACES = ("auto", "follow_joint_trajectory", "topic")
+# How long ``auto`` looks for the action at start: the driver (or sim_node) may come up in the same
+# launch, and sim_node offers it only once its cell is built (2-6 s on a loaded 2-core machine).
+AUTO_SERVER_WAIT_S = 10.0
+# ``follow_joint_trajectory`` (forced) waits longer before it gives up: the cell cannot run without it.
+FORCED_SERVER_WAIT_S = 30.0
+# control_msgs/action/FollowJointTrajectory Result codes (a test checks them against control_msgs,
+# which may be missing where only the topic is used).
+FJT_SUCCESSFUL, FJT_INVALID_GOAL, FJT_INVALID_JOINTS, FJT_OLD_HEADER_TIMESTAMP = 0, -1, -2, -3
+FJT_PATH_TOLERANCE_VIOLATED, FJT_GOAL_TOLERANCE_VIOLATED = -4, -5
+# A deactivated controller aborts its goal (INVALID_GOAL) as it sees the program stop; the status
+# topics that say so may reach the executor a moment later. Wall seconds waited for them.
+STOP_REPORT_WAIT_S = 1.0
+# A goal with no result this long (scaled node time) past its end + goal_time_tolerance_s is given
+# up: the controller itself aborts at goal_time_tolerance_s, so this is only for a lost result.
+RESULT_MARGIN_S = 5.0
+# rclpy's action status codes (action_msgs/GoalStatus), named here to keep this import-light.
+_STATUS_SUCCEEDED, _STATUS_CANCELED, _STATUS_ABORTED = 4, 5, 6
+
+
+def choose_trajectory_interface(requested: str, control_msgs_ok: tuple[bool, str],
+                                server_found: Callable[[float], bool]) -> tuple[str, str | None]:
+    """The arm interface to use and, when ``auto`` falls back to the topic, the warning to log.
+
+    ``requested``: ``auto`` (the action when ``server_found(AUTO_SERVER_WAIT_S)``, else the topic),
+    ``follow_joint_trajectory`` (the action or ValueError) or ``topic``. ``server_found(timeout)``
+    waits up to ``timeout`` s for the action server."""
+    if requested not in TRAJECTORY_INTERFACES:
+        raise ValueError(f"trajectory_interface must be one of {', '.join(TRAJECTORY_INTERFACES)}, got {requested!r}")
+    if requested == "topic":
+        return "topic", None
+    ok, why = control_msgs_ok
+    if not ok:
+        if requested == "auto":
+            return "topic", f"trajectory_interface auto: {why}"
+        raise ValueError(f"trajectory_interface follow_joint_trajectory: {why}")
+    wait_s = AUTO_SERVER_WAIT_S if requested == "auto" else FORCED_SERVER_WAIT_S
+    if server_found(wait_s):
+        return "follow_joint_trajectory", None
+    if requested == "auto":
+        return "topic", (f"trajectory_interface auto: no {TRAJECTORY_ACTION} server within {wait_s:g} s; using the "
+                         f"topic {TRAJECTORY_TOPIC}, which has no accept/reject, no tolerances and no error codes "
+                         "(start the UR driver first, or set trajectory_interface: topic to silence this)")
+    raise ValueError(f"trajectory_interface follow_joint_trajectory: no {TRAJECTORY_ACTION} server within {wait_s:g} s; "
+                     "is the UR driver running with its scaled_joint_trajectory_controller loaded? (or set "
+                     "trajectory_interface: auto or topic)")
+
+
+def make_trajectory_backend(node, config: ExecutorConfig, callback_group, requested: str):
+    """The backend for ``requested`` (see ``choose_trajectory_interface``): (backend, warning or None).
+    Raises ValueError when the interface cannot be had."""
+    def server_found(timeout_s: float) -> bool:
+        from control_msgs.action import FollowJointTrajectory
+        probe = ActionClient(node, FollowJointTrajectory, TRAJECTORY_ACTION)
+        try:
+            return probe.wait_for_server(timeout_sec=timeout_s)
+        finally:
+            probe.destroy()
+
+    choice, warning = choose_trajectory_interface(requested, control_msgs_available(), server_found)
+    if choice == "follow_joint_trajectory":
+        return ControlMsgsBackend(node, config, callback_group), warning
+    return RosTopicBackend(node, config, callback_group), warning
+
+
+def describe_result(label: str, code: int, error_string: str, config: ExecutorConfig) -> str:
+    """A MotionError message for a FollowJointTrajectory result that was not a success."""
+    said = f" (the controller: {error_string!r})" if error_string else ""
+    if code == FJT_PATH_TOLERANCE_VIOLATED:
+        return (f"{label}: the controller aborted it, PATH_TOLERANCE_VIOLATED: a joint left the planned path by more "
+                f"than path_tolerance_rad = {config.path_tolerance_rad} rad (the arm was blocked, collided or is "
+                f"overloaded){said}; the controller holds the arm where it is")
+    if code == FJT_GOAL_TOLERANCE_VIOLATED:
+        return (f"{label}: the controller aborted it, GOAL_TOLERANCE_VIOLATED: the arm was not within "
+                f"goal_tolerance_rad = {config.goal_tolerance_rad} rad of the goal goal_time_tolerance_s = "
+                f"{config.goal_time_tolerance_s} s after the trajectory's end (blocked?){said}; the arm holds")
+    if code == FJT_INVALID_JOINTS:
+        return (f"{label}: the controller refused it, INVALID_JOINTS: its joints are not joint_names "
+                f"{list(config.joint_names)}{said}; fix joint_names in the cell config")
+    if code == FJT_OLD_HEADER_TIMESTAMP:
+        return (f"{label}: the controller refused it, OLD_HEADER_TIMESTAMP: the trajectory ends in the past by the "
+                f"driver's clock{said}; check use_sim_time and the clocks")
+    if code == FJT_INVALID_GOAL:
+        return (f"{label}: the controller aborted it, INVALID_GOAL{said} (another client's goal preempted it, or the "
+                "controller was deactivated); the arm holds")
+    return f"{label}: the controller ended it with error code {code}{said}"
+
+
 class ControlMsgsBackend(RosTopicBackend):
-    """The same backend over the drivers' actions: the UR driver's FollowJointTrajectory
-    (``/scaled_joint_trajectory_controller/follow_joint_trajectory``) and the OnRobot driver's
-    ParallelGripperCommand (``/onrobot/gripper_action``). Needs control_msgs; raises RuntimeError
-    saying so where it is not installed (as here: it is not on PyPI)."""
+    """The same backend over the UR driver's FollowJointTrajectory (``TRAJECTORY_ACTION``), with
+    explicit path and goal tolerances, so that the controller itself aborts a blocked arm and
+    reports why; the gripper over the OnRobot driver's ParallelGripperCommand (``GRIPPER_ACTION``)
+    where that server exists, else over its topic. Holds and brakes are goals too, each preempting
+    the one before; a stop of the robot cancels the running goal (the controller holds the arm,
+    and Play does not resume it), and nothing else is sent. Needs control_msgs; raises
+    RuntimeError saying so where it is not installed."""
 
     def __init__(self, node, config: ExecutorConfig, callback_group,
-                 trajectory_action: str = "/scaled_joint_trajectory_controller/follow_joint_trajectory",
-                 gripper_action: str = "/onrobot/gripper_action"):
+                 trajectory_action: str = TRAJECTORY_ACTION, gripper_action: str = GRIPPER_ACTION):
         ok, why = control_msgs_available()
         if not ok:
             raise RuntimeError(why)
         from control_msgs.action import FollowJointTrajectory, ParallelGripperCommand
+        from control_msgs.msg import JointTolerance
         from .ros_action_client import LockedActionClient
 
         super().__init__(node, config, callback_group)
-        self._follow_type, self._gripper_type = FollowJointTrajectory, ParallelGripperCommand
+        self._follow_type, self._gripper_type, self._tolerance_type = (FollowJointTrajectory, ParallelGripperCommand,
+                                                                       JointTolerance)
+        self._trajectory_action, self._gripper_action = trajectory_action, gripper_action
         self._follow = LockedActionClient(node, FollowJointTrajectory, trajectory_action, callback_group=callback_group)
         self._gripper = LockedActionClient(node, ParallelGripperCommand, gripper_action, callback_group=callback_group)
+        self._goal_lock = threading.Lock()
+        # The send future of the latest goal (a motion, a hold or a brake): what a stop cancels.
+        self._latest = None
+        self._gripper_topic_logged = False
 
-    def _wait(self, future, timeout_s: float, should_stop: Callable[[], bool], poll: Callable[[], bool] | None = None):
-        """The future's result, or None on ``should_stop()``, ``poll()`` true or the time-out."""
-        deadline = time.monotonic() + timeout_s
-        while not future.done():
-            if should_stop() or time.monotonic() > deadline or (poll is not None and poll()):
-                return None
-            time.sleep(0.005)
-        return future.result()
+    def _goal(self, msg: JointTrajectoryMsg):
+        # Explicit tolerances for every joint: the driver's defaults (goal_time 0) would wait for ever.
+        tolerance = self._tolerance_type
+        names = list(self.config.joint_names)
+        sec, nanosec = divmod(int(round(self.config.goal_time_tolerance_s * 1e9)), 1_000_000_000)
+        return self._follow_type.Goal(
+            trajectory=msg,
+            path_tolerance=[tolerance(name=n, position=float(self.config.path_tolerance_rad)) for n in names],
+            goal_tolerance=[tolerance(name=n, position=float(self.config.goal_tolerance_rad)) for n in names],
+            goal_time_tolerance=Duration(sec=sec, nanosec=nanosec))
+
+    def _send_goal(self, msg: JointTrajectoryMsg):
+        future = self._follow.send_goal_async(self._goal(msg))
+        with self._goal_lock:
+            self._latest = future
+        return future
+
+    def _send(self, msg: JointTrajectoryMsg) -> None:
+        # A hold or brake goal preempts the running goal in the controller (no gap between them).
+        self._send_goal(msg)
+
+    def _hold_here(self) -> None:
+        """The robot stopped: cancel the running goal, so that the controller holds the arm and Play
+        does not resume it. No trajectory goes to the stopped robot."""
+        with self._goal_lock:
+            future = self._latest
+        if future is None:
+            return
+
+        def cancel(done) -> None:
+            handle = done.result()
+            if handle is not None and handle.accepted:
+                handle.cancel_goal_async()
+        if future.done():
+            cancel(future)
+        else:
+            future.add_done_callback(cancel)
+
+    def _wait_stop(self, label: str) -> RobotNotReady | None:
+        deadline = time.monotonic() + STOP_REPORT_WAIT_S
+        while True:
+            stopped = self._robot_stopped(label)
+            if stopped is not None or time.monotonic() > deadline:
+                return stopped
+            time.sleep(0.01)
 
     def execute(self, trajectory: PlannedTrajectory, should_stop: Callable[[], bool],
                 guard: ForceGuard | None = None) -> None:
-        if not self._follow.wait_for_server(timeout_sec=2.0):
-            raise MotionError("FollowJointTrajectory server not found; is the UR driver running?")
         self.check_ready(trajectory.label)
         self._check_wrench(trajectory, guard)
-        feed = {"cursor": self._wrench_cursor(), "tripped": False}
+        if not self._follow.server_is_ready():
+            raise MotionError(f"{trajectory.label}: {self._trajectory_action} is not offered (did the UR driver stop, "
+                              "or is its scaled_joint_trajectory_controller unloaded?); nothing was sent")
+        cursor = self._wrench_cursor()
         start_s = self.now_s()
-
-        def contact() -> bool:
-            feed["tripped"], feed["cursor"] = self._feed(guard, start_s, feed["cursor"])
-            feed["blind"] = self._blind(guard, start_s)
-            return feed["tripped"] or feed["blind"]
-
-        goal = self._follow_type.Goal(trajectory=to_msg(trajectory))
-        handle = self._wait(self._follow.send_goal_async(goal), 5.0, should_stop)
-        if handle is None or not handle.accepted:
-            raise MotionError(f"the driver did not accept the {trajectory.label} trajectory")
-        limit = 3.0 * (trajectory.duration_s + self.config.goal_time_tolerance_s) + 10.0
-        result = self._wait(handle.get_result_async(), limit, should_stop, contact)
-        if feed["tripped"]:
-            # The driver's goal first, so that it does not fight the braking trajectory.
-            handle.cancel_goal_async()
-            raise self._brake_on_contact(trajectory, guard, start_s, feed["cursor"])
-        if feed.get("blind"):
-            handle.cancel_goal_async()
-            self._stop()
-            raise self._blind_error(trajectory, start_s)
-        if result is None:
-            handle.cancel_goal_async()
+        sent = self._send_goal(to_msg(trajectory))
+        # Deadlines in trajectory time, as in RosTopicBackend: a slow slider or a pause times nothing out.
+        scaled, scaled_wall = ScaledClock(start_s), ScaledClock(time.monotonic())
+        budget_s = trajectory.duration_s + self.config.goal_time_tolerance_s + RESULT_MARGIN_S
+        wall_budget_s = 3.0 * (trajectory.duration_s + self.config.goal_time_tolerance_s) + 10.0
+        result = None
+        while True:
             if should_stop():
-                raise Cancelled(f"cancelled during {trajectory.label}; driver goal cancelled")
-            raise MotionError(f"{trajectory.label}: no result from the driver within {limit:.0f} s")
-        if result.result.error_code != 0:
-            raise MotionError(f"{trajectory.label}: driver error {result.result.error_code}: {result.result.error_string}")
+                self._stop()
+                raise Cancelled(f"cancelled during {trajectory.label}; arm stopped")
+            stopped = self._robot_stopped(trajectory.label)
+            if stopped is not None:
+                raise stopped
+            tripped, cursor = self._feed(guard, start_s, cursor)
+            if tripped:
+                raise self._brake_on_contact(trajectory, guard, start_s, cursor)
+            if self._blind(guard, start_s):
+                self._stop()
+                raise self._blind_error(trajectory, start_s)
+            if result is None and sent.done():
+                handle = sent.result()
+                if not handle.accepted:
+                    raise self._wait_stop(trajectory.label) or MotionError(
+                        f"{trajectory.label}: {self._trajectory_action} rejected the goal: the controller is not active "
+                        "(External Control program not running?) or the trajectory is invalid (joint names, a "
+                        "non-zero final velocity, a stamp in the past: the driver's log says which); nothing moved")
+                result = handle.get_result_async()
+            if result is not None and result.done():
+                self._check_result(trajectory.label, result.result())
+                return
+            scaling = self._scaling()
+            if (scaled.advance(self.now_s(), scaling) > budget_s
+                    or scaled_wall.advance(time.monotonic(), scaling) > wall_budget_s):
+                self._stop()
+                raise MotionError(f"{trajectory.label}: no result from {self._trajectory_action} within "
+                                  f"{budget_s:.1f} s of trajectory time (is /clock running?); arm stopped")
+            time.sleep(0.004)
+
+    def _check_result(self, label: str, response) -> None:
+        if response.status == _STATUS_SUCCEEDED:
+            return
+        code, text = int(response.result.error_code), str(response.result.error_string)
+        # A deactivation (the program stopped) aborts with INVALID_GOAL before the status topics tell.
+        stopped = self._wait_stop(label) if code == FJT_INVALID_GOAL else self._robot_stopped(label)
+        if stopped is not None:
+            raise stopped
+        if response.status == _STATUS_CANCELED:
+            raise MotionError(f"{label}: the goal was cancelled outside the executor (another client?); the arm holds")
+        raise MotionError(describe_result(label, code, text, self.config))
 
     def command_gripper(self, width_m: float, should_stop: Callable[[], bool]) -> float:
-        if not self._gripper.wait_for_server(timeout_sec=2.0):
-            raise MotionError("ParallelGripperCommand server not found; is the OnRobot driver running?")
+        if not self._gripper.server_is_ready():
+            if not self._gripper_topic_logged:
+                self._gripper_topic_logged = True
+                self.node.get_logger().info(f"no {self._gripper_action} server: the gripper goes over {GRIPPER_TOPIC}")
+            return super().command_gripper(width_m, should_stop)
+        self.check_ready("gripper command")
         goal = self._gripper_type.Goal()
         goal.command = JointState(name=["finger_width"], position=[float(width_m)])
         handle = self._wait(self._gripper.send_goal_async(goal), 5.0, should_stop)
@@ -502,3 +674,12 @@ class ControlMsgsBackend(RosTopicBackend):
             raise Cancelled("cancelled while the gripper moved") if should_stop() else MotionError("gripper timed out")
         width = finger_width(result.result.state)
         return float(width if width is not None else self.gripper_width())
+
+    def _wait(self, future, timeout_s: float, should_stop: Callable[[], bool]):
+        """The future's result, or None on ``should_stop()`` or the time-out."""
+        deadline = time.monotonic() + timeout_s
+        while not future.done():
+            if should_stop() or time.monotonic() > deadline:
+                return None
+            time.sleep(0.005)
+        return future.result()

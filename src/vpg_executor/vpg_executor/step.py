@@ -15,7 +15,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from vpg_perception.cell_config import CellConfig, pose_to_matrix
+from vpg_perception.cell_config import ROBOT_FRAME, CellConfig, pose_to_matrix
 from vpg_perception.heightmap import HeightmapData
 from vpg_perception.task import Primitive
 
@@ -36,7 +36,7 @@ class PrimitiveRequest:
     """A primitive to run on heightmap cell (row <-> y, col <-> x) with yaw ``angle_rad`` about +z.
 
     ``primitive``: a ``Primitive``, or the raw value a caller sent (``validate_request`` refuses
-    anything else). ``xy_m``: the tool target in base_link when the caller gives one (a pose), else
+    anything else). ``xy_m``: the tool target in the robot frame when the caller gives one (a pose), else
     the cell centre. ``grasp_depth_m``: fingertip depth below the local top for a grasp; 0 = the
     executor's. ``frame_id``, ``z_m``, ``orientation_xyzw``: the rest of the caller's pose (ROS
     goals), only checked: the executor always runs the top-down tool at ``angle_rad`` and takes the
@@ -102,8 +102,11 @@ class InvalidRequest(ValueError):
     """A request refused before anything moved; the message names the Action field and what is wrong."""
 
 
-# The frame of every position the executor takes (docs/design.md); "" is read as base_link.
-BASE_FRAME = "base_link"
+# The frame of every position the executor takes is the cell's robot_frame (docs/design.md; default
+# "base", the UR controller's base); "" is read as it. ur_description's base_link is base turned pi about
+# z. A pose stamped base_link is refused, not turned: before the frames were named (issue 16) poses were
+# stamped base_link while their numbers were base's, and turning one of those would aim at (-x, -y).
+BASE_FRAME = ROBOT_FRAME
 # The policy computes ``angle`` as rotation_index x 2 pi / num_rotations in double precision;
 # this only absorbs rounding (a rotation step is 0.39 rad).
 ANGLE_TOLERANCE_RAD = 1e-3
@@ -123,7 +126,7 @@ def validate_request(request: PrimitiveRequest, cell: CellConfig, config: Execut
     Action field. Rules: ``primitive`` PUSH (0) or GRASP (1); ``pixel_row``/``pixel_col`` inside
     the heightmap grid; ``rotation_index`` in 0..num_rotations-1 and ``angle`` finite and equal to
     rotation_index x 2 pi / num_rotations modulo 2 pi (the Transition records the index, which the
-    policy learns on); ``grasp_depth`` finite and >= 0; ``pose.header.frame_id`` "" or base_link;
+    policy learns on); ``grasp_depth`` finite and >= 0; ``pose.header.frame_id`` "" or the cell's robot_frame;
     the pose position finite, and when x/y are given (not both 0) inside the workspace and inside
     the cell (row, col) (within one cell); the orientation unset (identity or zeros) or the
     top-down tool at ``angle`` (or ``angle`` + pi: the same for a two-finger gripper). The pose's z
@@ -153,9 +156,11 @@ def validate_request(request: PrimitiveRequest, cell: CellConfig, config: Execut
     if not math.isfinite(depth) or depth < 0.0:
         raise InvalidRequest(f"grasp_depth {depth} must be a finite number of metres >= 0 (0 = the executor's "
                              f"{config.grasp_depth_m} m)")
-    if request.frame_id not in ("", BASE_FRAME):
-        raise InvalidRequest(f"pose.header.frame_id {request.frame_id!r} is not {BASE_FRAME!r} (or empty): the "
-                             "executor takes positions in base_link only")
+    if request.frame_id not in ("", cell.robot_frame):
+        hint = ("; ur_description's base_link is base turned pi about z (x and y change sign): transform the "
+                "pose into base first") if request.frame_id == "base_link" else ""
+        raise InvalidRequest(f"pose.header.frame_id {request.frame_id!r} is not {cell.robot_frame!r} (or empty): the "
+                             f"executor takes positions in {cell.robot_frame} only{hint}")
     xy = request.xy_m
     if not _finite(request.z_m, *(xy if xy is not None else ())):
         raise InvalidRequest(f"pose.pose.position {(*(xy or (0.0, 0.0)), request.z_m)} holds a non-finite number")

@@ -159,7 +159,7 @@ class StepRunner:
             return
         msg = PrimitivePhase(primitive=action.primitive, phase=phase)
         msg.header.stamp = self.node.get_clock().now().to_msg()
-        msg.header.frame_id = "base_link"
+        msg.header.frame_id = self.cell.robot_frame
         self.phase_pub.publish(msg)
 
     def run_step(self, action: Action, on_phase, should_stop) -> GoalOutcome:
@@ -219,7 +219,7 @@ class StepRunner:
                          heightmap_before_stamp=before_msg.header.stamp,
                          heightmap_after_stamp=after_msg.header.stamp if after_msg is not None else _time_msg(0))
         msg.header.stamp = self.node.get_clock().now().to_msg()
-        msg.header.frame_id = "base_link"
+        msg.header.frame_id = self.cell.robot_frame
         self.transition_pub.publish(msg)
         note = "" if after_msg is not None else f"; no heightmap after the motion within {self.heightmap_timeout_s} s"
         self.log.info(f"{result.request.primitive.label}: reward {result.reward}, grasp {result.grasp_success}, "

@@ -58,7 +58,7 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     parser.add_argument("--all-cores", action="store_true", help="do not pin the process to one core")
     parser.add_argument("--config", default=None, help="cell parameter file (default config/sim_cell.yaml)")
     parser.add_argument("--camera-pose", type=float, nargs=7, metavar=("X", "Y", "Z", "QX", "QY", "QZ", "QW"),
-                        help="camera pose in base_link instead of the config's, e.g. the original's oblique view: "
+                        help="camera pose in base instead of the config's, e.g. the original's oblique view: "
                              "$(python -c 'from vpg_sim_bridge.camera import oblique_camera_pose as p; print(*p())')")
     parser.add_argument("--json", action="store_true", help="print a JSON summary on stdout instead of text")
     args = parser.parse_args(argv)

@@ -1,8 +1,8 @@
 """Camera-to-robot calibration core: the camera pose from (camera point, robot point) pairs.
 
 Model (as the original VPG's calibration): a target point seen by the camera at ``c`` (metres,
-camera_color_optical_frame, from the aligned depth) lies in base_link at ``b = R (s c) + t``:
-``R, t`` is the camera pose (camera -> base_link) and ``s`` the depth scale, the factor by which
+camera_color_optical_frame, from the aligned depth) lies in base at ``b = R (s c) + t``:
+``R, t`` is the camera pose (camera -> base) and ``s`` the depth scale, the factor by which
 the camera's depth (so the whole back-projected point, along its ray) is too short. ``s`` and
 ``R, t`` come in closed form from Umeyama's least-squares similarity fit (an SVD); with
 ``fit_depth_scale=False`` it is the plain Kabsch rigid fit (s = 1). Outliers (a misdetection, a
@@ -31,8 +31,8 @@ class OutlierSettings:
 
 @dataclasses.dataclass(frozen=True)
 class CalibrationResult:
-    """Camera pose (4x4, camera_color_optical_frame -> base_link), depth scale, and per pair the
-    residual (m, base_link, of the fitted model) and whether it was kept."""
+    """Camera pose (4x4, camera_color_optical_frame -> base), depth scale, and per pair the
+    residual (m, base, of the fitted model) and whether it was kept."""
 
     camera_pose: np.ndarray
     depth_scale: float

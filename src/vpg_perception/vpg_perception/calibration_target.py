@@ -120,7 +120,7 @@ def detect_target(rgb: np.ndarray, depth_m: np.ndarray, intrinsics: np.ndarray, 
 
 
 def target_point_in_base(tool0_pose: np.ndarray, target: CheckerboardTarget) -> np.ndarray:
-    """The board centre (3,) in base_link from a 4x4 tool0 pose (forward kinematics)."""
+    """The board centre (3,) in base from a 4x4 tool0 pose (forward kinematics)."""
     pose = np.asarray(tool0_pose, dtype=np.float64)
     return pose[:3, :3] @ target.centre_in_tool0() + pose[:3, 3]
 

@@ -4,7 +4,9 @@ It is read from the ``/**: ros__parameters`` section of a ROS parameter file und
 (``sim_cell.yaml`` or ``real_cell.yaml``), so nodes and pure libraries see the same numbers.
 Nodes get it as ROS parameters (the launcher passes the cell file as ``--params-file``) and never
 open the file themselves; ``BUILTIN_SIM_CELL`` is their declared default, so a node started with
-no parameter file runs as in the sim cell. All positions are metres in ``base_link``; angles are radians.
+no parameter file runs as in the sim cell. All positions are metres in the robot frame ``robot_frame``
+(``base``: the UR controller's base, the DH base frame; ur_description's ``base_link`` is it turned pi
+about z); angles are radians.
 """
 from __future__ import annotations
 
@@ -20,6 +22,13 @@ import yaml
 from .ur_types import DEFAULT_UR_TYPE, get_ur_type
 
 SHARED_SECTION = "/**"
+# The frame every position of the cell is in: the UR controller's "Base" coordinates, the DH base frame
+# of the kinematics, which ur_description names ``base`` (joint base_link-base_fixed_joint, rpy 0 0 pi
+# from its REP-103 ``base_link``; the driver's tcp_pose_broadcaster stamps ``base`` too).
+ROBOT_FRAME = "base"
+# The frame realsense2_camera stamps its colour images, colour camera_info and colour-aligned depth in
+# (``<camera_name>_color_optical_frame``, camera_name "camera"): the frame ``camera_pose`` places.
+CAMERA_FRAME = "camera_color_optical_frame"
 
 # The "/**" section of config/sim_cell.yaml, value for value (a test holds them equal): the one
 # built-in copy of the cell parameters, which the nodes declare as their defaults.
@@ -48,6 +57,8 @@ BUILTIN_SIM_CELL: dict[str, Any] = {
     "home_joint_positions": [1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0],
     "ur_type": "ur5",
     "ur_calibration_file": "",
+    "robot_frame": ROBOT_FRAME,
+    "camera_frame": CAMERA_FRAME,
 }
 
 
@@ -66,7 +77,7 @@ def builtin_cell_parameters(names: Iterable[str] | None = None) -> dict[str, Any
 
 @dataclasses.dataclass(frozen=True)
 class Workspace:
-    """Axis-aligned workspace box in base_link, metres; ``z_min`` is the heightmap floor."""
+    """Axis-aligned workspace box in base, metres; ``z_min`` is the heightmap floor."""
 
     x_min: float
     x_max: float
@@ -99,11 +110,11 @@ class Workspace:
         return rows, cols
 
     def pixel_to_xy(self, row: float, col: float, resolution_m: float) -> tuple[float, float]:
-        """Centre of heightmap cell (row, col) in base_link metres."""
+        """Centre of heightmap cell (row, col) in base metres."""
         return (self.x_min + (col + 0.5) * resolution_m, self.y_min + (row + 0.5) * resolution_m)
 
     def xy_to_pixel(self, x: float, y: float, resolution_m: float) -> tuple[int, int]:
-        """Heightmap cell (row, col) holding base_link point (x, y); may lie outside the grid."""
+        """Heightmap cell (row, col) holding base point (x, y); may lie outside the grid."""
         return (int(np.floor((y - self.y_min) / resolution_m)), int(np.floor((x - self.x_min) / resolution_m)))
 
     def contains_xy(self, x: float, y: float, margin_m: float = 0.0) -> bool:
@@ -113,7 +124,7 @@ class Workspace:
 
 @dataclasses.dataclass(frozen=True)
 class CameraModel:
-    """Pinhole camera: intrinsics in pixels, pose of the optical frame in base_link."""
+    """Pinhole camera: intrinsics in pixels, pose of the optical frame in base."""
 
     fx: float
     fy: float
@@ -130,7 +141,7 @@ class CameraModel:
 
     @property
     def pose_matrix(self) -> np.ndarray:
-        """4x4 camera-optical-frame-to-base_link transform."""
+        """4x4 camera-optical-frame-to-base transform."""
         return pose_to_matrix(self.pose_xyz_quat)
 
 
@@ -151,6 +162,10 @@ class CellConfig:
     # robot's factory calibration as ur_calibration writes it ("" = the type's nominal kinematics).
     ur_type: str = DEFAULT_UR_TYPE
     ur_calibration_file: str = ""
+    # The frame the numbers are in (the header frame of poses, heightmaps, transitions and the parent
+    # of the calibration's TF), and the camera optical frame the images must be stamped in.
+    robot_frame: str = ROBOT_FRAME
+    camera_frame: str = CAMERA_FRAME
 
     @property
     def grid_shape(self) -> tuple[int, int]:
@@ -173,6 +188,11 @@ class CellConfig:
         if not 0.5 < depth_scale < 2.0:
             raise ValueError(f"depth_scale must be near 1 (a calibrated correction), got {depth_scale}")
         ur_type = get_ur_type(str(params.get("ur_type", DEFAULT_UR_TYPE))).name
+        robot_frame = check_frame_name("robot_frame", params.get("robot_frame", ROBOT_FRAME))
+        camera_frame = check_frame_name("camera_frame", params.get("camera_frame", CAMERA_FRAME))
+        if robot_frame == camera_frame:
+            raise ValueError(f"robot_frame and camera_frame are both {robot_frame!r}: the camera's optical frame "
+                             "is a frame of its own, placed in the robot frame by camera_pose")
         return cls(
             workspace=Workspace.from_flat(params["workspace"]),
             heightmap_resolution=resolution,
@@ -184,11 +204,24 @@ class CellConfig:
             depth_scale=depth_scale,
             ur_type=ur_type,
             ur_calibration_file=str(params.get("ur_calibration_file", "") or "").strip(),
+            robot_frame=robot_frame,
+            camera_frame=camera_frame,
         )
 
 
 REQUIRED_KEYS = ("workspace", "heightmap_resolution", "camera_pose", "camera_intrinsics", "camera_width",
                  "camera_height", "table_height", "drop_position", "tool_length")
+
+
+def check_frame_name(name: str, value: Any) -> str:
+    """``value`` as a TF frame id, or ValueError naming parameter ``name``: a non-empty string without
+    a leading "/" (tf2 refuses those) or white space."""
+    if not isinstance(value, str) or not value:
+        raise ValueError(f"{name} must be a non-empty frame name such as {ROBOT_FRAME!r}, got {value!r}")
+    if value.startswith("/") or any(c.isspace() for c in value):
+        raise ValueError(f"{name} {value!r} is not a valid tf2 frame id: no leading '/' and no white space "
+                         f"(e.g. {ROBOT_FRAME!r}, {CAMERA_FRAME!r})")
+    return value
 
 
 def pose_to_matrix(xyz_quat: Sequence[float]) -> np.ndarray:

@@ -14,8 +14,10 @@ import logging
 import numpy as np
 
 from .cell_config import Workspace
+from .frames import frame_mismatch
 from .heightmap import HeightmapData, compute_heightmap
 from .stamp_pairing import StampPairer
+from .undistort import Undistortion, undistortion_for
 
 _log = logging.getLogger(__name__)
 
@@ -24,7 +26,7 @@ SOURCES = ("color", "depth", "color_info", "depth_info", "pair")
 
 # Why input is refused, for /diagnostics counts (the message text has the details).
 KINDS = ("unreadable", "bad_camera_info", "no_camera_info", "bad_array", "size_mismatch", "blind_depth",
-         "pair_failed", "internal")
+         "pair_failed", "internal", "wrong_frame")
 
 
 class FrameRejected(ValueError):
@@ -39,11 +41,13 @@ class FrameRejected(ValueError):
 
 @dataclasses.dataclass
 class CameraInfoData:
-    """Intrinsics of one stream: ``k`` 3x3 pixels, image ``width`` x ``height`` pixels."""
+    """Intrinsics of one stream: ``k`` 3x3 pixels, image ``width`` x ``height`` pixels, and the lens
+    distortion to remove before projecting (None: D is zero, the image is already pinhole)."""
 
     k: np.ndarray
     width: int
     height: int
+    undistortion: Undistortion | None = None
 
 
 @dataclasses.dataclass
@@ -65,15 +69,16 @@ class PipelineStats:
 class HeightmapPipeline:
     """Validates colour, depth and camera_info, pairs frames by stamp and computes heightmaps.
 
-    ``camera_pose`` 4x4 camera-optical-frame -> base_link; ``workspace`` in base_link (metres);
+    ``camera_pose`` 4x4 camera-optical-frame -> base; ``workspace`` in base (metres);
     ``resolution_m`` per cell; ``tolerance_ns`` the largest colour/depth stamp gap to pair;
     ``min_valid_depth_fraction`` the share of pixels with a depth return (finite, > 0) below
-    which a depth frame is refused as blind.
+    which a depth frame is refused as blind; ``camera_frame`` the frame id the camera messages must
+    carry (``check_frame``; None = not checked).
     """
 
     def __init__(self, camera_pose: np.ndarray, workspace: Workspace, resolution_m: float,
                  tolerance_ns: int = 0, capacity: int = 8, min_valid_depth_fraction: float = 0.05,
-                 depth_scale: float = 1.0):
+                 depth_scale: float = 1.0, camera_frame: str | None = None):
         pose = np.asarray(camera_pose, dtype=np.float64)
         if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
             raise ValueError(f"camera_pose must be a finite 4x4 transform, got shape {pose.shape}")
@@ -87,6 +92,7 @@ class HeightmapPipeline:
         if not 0.5 < depth_scale < 2.0:
             raise ValueError(f"depth_scale must be near 1 (a calibrated correction), got {depth_scale}")
         self.depth_scale = float(depth_scale)
+        self.camera_frame = camera_frame
         self.pairer = StampPairer(tolerance_ns, capacity)
         self.color_info: CameraInfoData | None = None
         self.depth_info: CameraInfoData | None = None
@@ -105,8 +111,21 @@ class HeightmapPipeline:
         self.stats.received[source] += 1
         return self.reject(source, reason, kind)
 
-    def set_camera_info(self, source: str, k: np.ndarray, width: int, height: int) -> None:
-        """Intrinsics for ``source`` 'color_info' or 'depth_info' (aligned depth shares colour's K)."""
+    def check_frame(self, source: str, frame_id: str) -> None:
+        """Refuse (count as received and rejected, raise FrameRejected) a message of ``source`` stamped
+        in another frame than ``camera_frame``: ``camera_pose`` places that frame only."""
+        if self.camera_frame is None:
+            return
+        reason = frame_mismatch(frame_id, self.camera_frame)
+        if reason is not None:
+            raise self.reject_unreadable(source, reason, "wrong_frame")
+
+    def set_camera_info(self, source: str, k: np.ndarray, width: int, height: int, d=(),
+                        distortion_model: str = "") -> None:
+        """Intrinsics for ``source`` 'color_info' or 'depth_info' (aligned depth shares colour's K),
+        and camera_info's distortion ``d`` of ``distortion_model``: non-zero, the colour's is removed
+        from both colour and aligned depth (realsense2_camera aligns depth to the distorted colour
+        image and gives the aligned stream the colour's camera_info)."""
         self.stats.received[source] += 1
         k = np.asarray(k, dtype=np.float64)
         if k.shape != (3, 3) or not np.all(np.isfinite(k)) or k[0, 0] <= 0 or k[1, 1] <= 0:
@@ -114,7 +133,13 @@ class HeightmapPipeline:
                               "bad_camera_info")
         if width <= 0 or height <= 0:
             raise self.reject(source, f"camera_info size {width}x{height} is empty", "bad_camera_info")
-        info = CameraInfoData(k, int(width), int(height))
+        old = self.color_info if source == "color_info" else self.depth_info
+        try:
+            undistortion = undistortion_for(k, d, distortion_model, int(width), int(height),
+                                            old.undistortion if old is not None else None)
+        except ValueError as error:
+            raise self.reject(source, str(error), "bad_camera_info") from None
+        info = CameraInfoData(k, int(width), int(height), undistortion)
         if source == "color_info":
             self.color_info = info
         else:
@@ -163,7 +188,11 @@ class HeightmapPipeline:
             return None
         try:
             depth = pair.depth if self.depth_scale == 1.0 else pair.depth * np.float32(self.depth_scale)
-            color_hm, height_hm = compute_heightmap(pair.color, depth, self.color_info.k, self.camera_pose,
+            color = pair.color
+            lens = self.color_info.undistortion
+            if lens is not None:
+                color, depth = lens.color(color), lens.depth(depth)
+            color_hm, height_hm = compute_heightmap(color, depth, self.color_info.k, self.camera_pose,
                                                     self.workspace, self.resolution_m)
         except ValueError as error:
             # e.g. the camera_info changed size between the two frames of the pair

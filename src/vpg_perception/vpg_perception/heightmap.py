@@ -1,7 +1,7 @@
 """RGB-D image -> orthographic top-down heightmap (the VPG state): NumPy, per-pixel loop in C where built.
 
 Same result as the original VPG ``utils.get_heightmap`` (see ``heightmap_reference``): each valid
-depth pixel is back-projected with the pinhole intrinsics, moved into ``base_link`` with the
+depth pixel is back-projected with the pinhole intrinsics, moved into ``base`` with the
 camera pose, and the highest point that falls in a heightmap cell sets that cell's height and
 colour. Grid (docs/design.md "Heightmap grid"): row ``i`` covers y in ``[y_min + i*res, y_min +
 (i+1)*res)``, column ``j`` covers x in ``[x_min + j*res, x_min + (j+1)*res)``; heights are metres
@@ -70,7 +70,7 @@ def depth_mm_to_m(depth_mm: np.ndarray) -> np.ndarray:
 
 
 def workspace_limits(workspace: Any) -> np.ndarray:
-    """3x2 float64 ``[[x_min, x_max], [y_min, y_max], [z_min, z_max]]`` (metres, base_link) from a
+    """3x2 float64 ``[[x_min, x_max], [y_min, y_max], [z_min, z_max]]`` (metres, base) from a
     3x2 array-like, a flat 6-vector (Heightmap.msg order) or a ``cell_config.Workspace``."""
     if hasattr(workspace, "as_limits"):
         limits = np.asarray(workspace.as_limits(), dtype=np.float64)
@@ -103,7 +103,7 @@ def _check_camera(intrinsics: Any, camera_pose: Any) -> tuple[np.ndarray, np.nda
         raise ValueError(f"intrinsics must be a finite 3x3 K with fx, fy > 0, got {k.tolist()}")
     pose = np.asarray(camera_pose, dtype=np.float64)
     if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
-        raise ValueError(f"camera_pose must be a finite 4x4 camera-to-base_link transform, got shape {pose.shape}")
+        raise ValueError(f"camera_pose must be a finite 4x4 camera-to-base transform, got shape {pose.shape}")
     return k, pose
 
 
@@ -111,8 +111,8 @@ def _check_camera(intrinsics: Any, camera_pose: Any) -> tuple[np.ndarray, np.nda
 class HeightmapProjector:
     """Heightmaps for one camera (intrinsics, pose, image size) and one grid; reuse it per frame.
 
-    ``intrinsics`` 3x3 pixels; ``camera_pose`` 4x4 camera-optical-frame -> base_link; ``workspace``
-    3x2 metres in base_link; ``resolution`` metres per cell; ``image_shape`` (height, width).
+    ``intrinsics`` 3x3 pixels; ``camera_pose`` 4x4 camera-optical-frame -> base; ``workspace``
+    3x2 metres in base; ``resolution`` metres per cell; ``image_shape`` (height, width).
     Frames go through the compiled per-pixel loop (``_heightmap_kernel``) where it is built, and
     through the NumPy version otherwise; both give bit-identical heightmaps.
     """
@@ -136,7 +136,7 @@ class HeightmapProjector:
         self.image_shape = (height, width)
         k = self.intrinsics
         limits, res = self.workspace, self.resolution
-        # A pixel (u, v) at depth d lands at  d * (R @ [(u-cx)/fx, (v-cy)/fy, 1]) + t  in base_link.
+        # A pixel (u, v) at depth d lands at  d * (R @ [(u-cx)/fx, (v-cy)/fy, 1]) + t  in base.
         # Per pixel that is linear in d, so everything but d is computed once here: the fractional
         # grid column and row, d * a + b (cells are their floor), and the height d * a_z + t_z.
         u = np.arange(width, dtype=np.float64)
@@ -174,7 +174,7 @@ class HeightmapProjector:
             hi = np.minimum(hi, np.where(a > 0, d_high, np.where(a < 0, np.nextafter(d_low, np.inf),
                                                                   np.where(inside_at_any_depth, np.inf, 0.0))))
         self._lo64, self._hi64 = lo, hi
-        # A camera aligned with base_link's axes (a common top-down mounting, and the sim's) has
+        # A camera aligned with base's axes (a common top-down mounting, and the sim's) has
         # coefficients that vary along one image axis only: keep those as broadcastable vectors,
         # which saves reading three full coefficient images per frame.
         self._col_a, self._row_a, self._z_a = (_compact(a) for a in (self._col_a, self._row_a, self._z_a))
@@ -470,8 +470,8 @@ def compute_heightmap(color: np.ndarray, depth_m: np.ndarray, intrinsics: Any, c
 
     ``color`` HxWx3 uint8 (rgb); ``depth_m`` HxW float metres along the optical axis, aligned to
     colour (0, NaN, inf, negative = no return); ``intrinsics`` 3x3 K in pixels; ``camera_pose`` 4x4
-    camera-optical-frame -> base_link; ``workspace`` 3x2 ``[[x_min, x_max], [y_min, y_max], [z_min,
-    z_max]]`` metres in base_link (or a ``Workspace``); ``resolution`` metres per cell.
+    camera-optical-frame -> base; ``workspace`` 3x2 ``[[x_min, x_max], [y_min, y_max], [z_min,
+    z_max]]`` metres in base (or a ``Workspace``); ``resolution`` metres per cell.
     Returns ``(color_hm, height_hm)``: rows x cols x 3 uint8 and rows x cols float32 metres above
     ``z_min`` (0 where unseen); rows index y, columns index x (224 x 224 for the VPG workspace).
     The projector for the last camera is cached per thread, so repeated calls with one camera are fast.
@@ -493,7 +493,7 @@ class HeightmapData:
     """One heightmap as the policy and executor use it (no message types).
 
     ``color`` rows x cols x 3 uint8 rgb; ``height`` rows x cols float32 metres above
-    ``workspace.z_min`` (0 = unseen); ``resolution`` metres per cell; ``workspace`` in base_link;
+    ``workspace.z_min`` (0 = unseen); ``resolution`` metres per cell; ``workspace`` in base;
     ``stamp_ns`` the stamp of the source camera images, nanoseconds.
     """
 

@@ -140,7 +140,7 @@ def heightmap_to_msg(color_hm: np.ndarray, height_hm: np.ndarray, resolution_m: 
                      header: Header) -> Heightmap:
     """(rows x cols x 3 uint8, rows x cols float32 metres) -> vpg_interfaces/Heightmap.
 
-    ``workspace``: a Workspace, a flat 6-vector or 3x2 limits; ``header``: frame base_link, stamp of
+    ``workspace``: a Workspace, a flat 6-vector or 3x2 limits; ``header``: frame base, stamp of
     the source images (copied to both images' headers too).
     """
     color_hm = np.asarray(color_hm)

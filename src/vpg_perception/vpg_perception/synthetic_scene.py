@@ -1,6 +1,6 @@
 """Synthetic tabletop RGB-D frames for tests and benchmarks: a table (z = 0) with yawed boxes on
 it, ray-cast exactly from a pinhole camera (any pose), with RealSense-like depth noise, millimetre
-quantisation and dropouts. Pure NumPy; base_link metres throughout."""
+quantisation and dropouts. Pure NumPy; base metres throughout."""
 from __future__ import annotations
 
 import dataclasses

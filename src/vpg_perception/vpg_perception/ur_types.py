@@ -23,8 +23,8 @@ the UR driver takes as ``kinematics_params_file``):
       hash: calib_...
 
 Entry i is the fixed transform from joint i-1's rotating frame to joint i's frame before joint i
-turns (for i = 1: from the controller's ``base`` frame, the DH base frame this project calls
-``base_link``); tool0 is wrist_3's frame. FK = prod_i T_i Rz(q_i). The angles are read the way
+turns (for i = 1: from the controller's ``base`` frame, the DH base frame, this project's
+``robot_frame``); tool0 is wrist_3's frame. FK = prod_i T_i Rz(q_i). The angles are read the way
 ur_calibration computes them (Eigen's ``eulerAngles(0, 1, 2)``: R = Rx(roll) Ry(pitch) Rz(yaw)),
 which reproduces the controller's calibrated DH chain exactly. (URDF reads rpy as Rz Ry Rx; the two
 agree for the nominal files, whose rotations are about x only, and differ by second-order amounts

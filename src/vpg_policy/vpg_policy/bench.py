@@ -95,7 +95,7 @@ def round_trips(network: str, calls: int, timeout_s: float, progress) -> dict:
             c2, h2, _ = block_scene(rng)
             color, height = np.maximum(color, c2), np.maximum(height, h2)
         msg = heightmap_to_msg(color, height, cell.heightmap_resolution, cell.workspace,
-                               Header(frame_id="base_link", stamp=Time(sec=1)))
+                               Header(frame_id=cell.robot_frame, stamp=Time(sec=1)))
         deadline = time.monotonic() + 60.0
         while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)

@@ -20,7 +20,7 @@ from sensor_msgs.msg import Image
 from std_srvs.srv import Trigger
 from vpg_interfaces.msg import Heightmap, Transition as TransitionMsg
 from vpg_interfaces.srv import SelectAction
-from vpg_perception.cell_config import builtin_cell_parameters
+from vpg_perception.cell_config import ROBOT_FRAME, builtin_cell_parameters
 from vpg_perception.ros_conversions import msg_to_heightmap, numpy_to_image, stamp_to_ns
 from vpg_perception.task import Primitive
 
@@ -123,7 +123,7 @@ class PolicyNode(Node):
         a.angle, a.q_value, a.explored = c.angle_rad, c.q_value, c.explored
         a.grasp_depth = float(c.grasp_depth_m)
         a.heightmap_stamp.sec, a.heightmap_stamp.nanosec = divmod(hm.stamp_ns, 1_000_000_000)
-        a.pose.header.frame_id, a.pose.header.stamp = "base_link", a.heightmap_stamp
+        a.pose.header.frame_id, a.pose.header.stamp = ROBOT_FRAME, a.heightmap_stamp
         a.pose.pose.position.x, a.pose.pose.position.y, a.pose.pose.position.z = c.target.x_m, c.target.y_m, c.target.z_m
         o = a.pose.pose.orientation
         o.x, o.y, o.z, o.w = c.target.quaternion_xyzw

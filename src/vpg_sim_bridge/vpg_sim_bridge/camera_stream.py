@@ -20,10 +20,13 @@ CAMERA = "/camera/camera"
 
 
 class CameraStream:
-    """Colour, aligned depth (16UC1 mm) and camera_info for ``camera``, published by ``node``."""
+    """Colour, aligned depth (16UC1 mm) and camera_info for ``camera``, published by ``node``, all
+    stamped ``frame_id`` (the cell's camera_frame)."""
 
-    def __init__(self, node: Node, camera: CameraModel, settings: RenderSettings, render_always: bool = False):
+    def __init__(self, node: Node, camera: CameraModel, settings: RenderSettings, render_always: bool = False,
+                 frame_id: str = conv.OPTICAL_FRAME):
         self._node = node
+        self._frame_id = frame_id
         self._camera = camera
         self._render_always = render_always
         qos = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
@@ -63,8 +66,8 @@ class CameraStream:
             except (RuntimeError, EOFError, OSError) as error:
                 self._node.get_logger().error(f"camera stopped: {error}")
                 break
-            head = conv.header(stamp, conv.OPTICAL_FRAME)
-            info = conv.camera_info(stamp, self._camera)
+            head = conv.header(stamp, self._frame_id)
+            info = conv.camera_info(stamp, self._camera, self._frame_id)
             self.color_pub.publish(numpy_to_image(rgb, "rgb8", head))
             self.color_info_pub.publish(info)
             self.depth_pub.publish(numpy_to_image(depth_to_millimetres(depth_m), "16UC1", head))

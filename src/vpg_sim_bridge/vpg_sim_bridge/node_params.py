@@ -9,7 +9,7 @@ SHARED_PARAMETERS = ("workspace", "heightmap_resolution", "camera_pose", "camera
                      "camera_height", "table_height", "drop_position", "tool_length", "joint_names",
                      "joint_position_limits", "joint_velocity_limit", "home_joint_positions",
                      "calibration_squares", "calibration_square_m", "calibration_target_offset", "ur_type",
-                     "ur_calibration_file")
+                     "ur_calibration_file", "camera_frame")
 
 # sim_node's own parameters (mirrored in the sim_node section of config/sim_cell.yaml).
 NODE_DEFAULTS = {

@@ -10,10 +10,10 @@ from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory
 
 from vpg_interfaces.msg import ContactState, ObjectState, SceneState
-from vpg_perception.cell_config import CameraModel
+from vpg_perception.cell_config import CAMERA_FRAME, ROBOT_FRAME, CameraModel
 from vpg_sim_bridge.trajectory_follower import TrajectoryRejected, reorder_to
 
-OPTICAL_FRAME = "camera_color_optical_frame"
+OPTICAL_FRAME = CAMERA_FRAME
 # The frame the UR driver's force_torque_sensor_broadcaster stamps its wrench in (the flange).
 WRENCH_FRAME = "tool0"
 
@@ -32,9 +32,9 @@ def joint_state(stamp: Time, names, positions, velocities=()) -> JointState:
                       velocity=[float(v) for v in velocities])
 
 
-def camera_info(stamp: Time, camera: CameraModel) -> CameraInfo:
+def camera_info(stamp: Time, camera: CameraModel, frame_id: str = OPTICAL_FRAME) -> CameraInfo:
     """Pinhole, no distortion (the simulated RealSense); K, P from the cell config."""
-    info = CameraInfo(header=header(stamp, OPTICAL_FRAME), height=camera.height, width=camera.width,
+    info = CameraInfo(header=header(stamp, frame_id), height=camera.height, width=camera.width,
                       distortion_model="plumb_bob")
     info.d = [0.0] * 5
     info.k = camera.intrinsics.reshape(-1).tolist()
@@ -65,7 +65,7 @@ def trajectory_from_msg(msg: JointTrajectory, expected_names) -> tuple[np.ndarra
 
 
 def scene_state(stamp: Time, states, count: int) -> SceneState:
-    msg = SceneState(header=header(stamp, "base_link"), objects_in_workspace=int(count))
+    msg = SceneState(header=header(stamp, ROBOT_FRAME), objects_in_workspace=int(count))
     for s in states:
         pose = Pose()
         pose.position.x, pose.position.y, pose.position.z = (float(v) for v in s.position)
@@ -87,7 +87,7 @@ def wrench_stamped(stamp: Time, wrench) -> WrenchStamped:
 
 def contact_state(stamp: Time, samples) -> ContactState:
     """``vpg_sim_bridge.contacts.ContactSample``s -> ContactState, one entry per (link, body) pair."""
-    return ContactState(header=header(stamp, "base_link"), body_names=[s.body_name for s in samples],
+    return ContactState(header=header(stamp, ROBOT_FRAME), body_names=[s.body_name for s in samples],
                         robot_links=[s.robot_link for s in samples],
                         normal_force=[float(s.normal_force_n) for s in samples])
 

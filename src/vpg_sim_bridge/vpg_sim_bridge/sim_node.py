@@ -22,7 +22,9 @@ percent at ``clock_rate_hz`` (the broadcaster's 100 Hz), trajectory time scaled 
 dropped while the program is not running, the dashboard_client Trigger services, and a protective stop
 when the contact force passes ``protective_stop_force_n``. Test hooks, settable at run time:
 ``speed_slider_percent``, ``safety_mode`` and ``robot_mode`` (commands, as from the pendant or a
-safeguard; the state itself is on the topics).
+safeguard; the state itself is on the topics). The controller's FollowJointTrajectory action
+(``/scaled_joint_trajectory_controller/follow_joint_trajectory``: accept/reject, tolerances, error
+codes) runs on a node of its own in this process (follow_joint_trajectory_server); the topic stays.
 
 Shutdown (SIGINT, SIGTERM): the loop stops, then the camera thread, then the executor, and only then
 is the ROS context shut down, so nothing publishes on a dead context.
@@ -59,10 +61,12 @@ from vpg_sim_bridge.camera import oblique_camera_pose
 from vpg_sim_bridge.camera_stream import CameraStream
 from vpg_sim_bridge.cell import SimCell, TrajectoryRejected
 from vpg_sim_bridge.contacts import force_magnitude
+from vpg_sim_bridge.follow_joint_trajectory_server import FollowJointTrajectoryServer
 from vpg_sim_bridge.node_params import NODE_DEFAULTS, TEST_CASE_ROOTS, TRUE_CAMERA_POSE, shared_defaults
 from vpg_sim_bridge.scenes import ScenePlan
 from vpg_sim_bridge.sim_runner import RunnerSettings, SimRunner
 from vpg_sim_bridge.test_cases import shipped_test_case_roots
+from vpg_sim_bridge.trajectory_follower import make_trajectory
 from vpg_sim_bridge.ur_driver_standin import PARAMETERS as STANDIN_PARAMETERS, UrDriverStandIn
 
 STANDIN_RUNTIME = {name for name, (_, _, runtime) in STANDIN_PARAMETERS.items() if runtime}
@@ -175,12 +179,14 @@ class SimNode(Node):
         self.wrench_pub = self.create_publisher(WrenchStamped, WRENCH_TOPIC, WRENCH_QOS)
         self.contacts_pub = self.create_publisher(ContactState, CONTACTS_TOPIC, CONTACTS_QOS)
         self.camera = CameraStream(self, self.cell.camera, self.cell.render_settings,
-                                   bool(value["render_without_subscribers"]))
+                                   bool(value["render_without_subscribers"]), frame_id=shared["camera_frame"])
         self.create_subscription(JointTrajectory, "/scaled_joint_trajectory_controller/joint_trajectory",
                                  self.trajectory_callback, 10)
         self.create_subscription(Float64MultiArray, "/onrobot/finger_width_controller/commands", self.gripper_callback, 10)
         self.create_service(ResetScene, "/sim/reset", self.reset_callback)
         self.ur = UrDriverStandIn(self, self.cell)
+        self.follow_joint_trajectory = FollowJointTrajectoryServer(self.context, self.cell, self.ur, self.commands,
+                                                                   self.get_logger().get_child("follow_joint_trajectory"))
         self.add_on_set_parameters_callback(self.parameters_callback)
 
     def parameters_callback(self, params) -> SetParametersResult:
@@ -219,9 +225,13 @@ class SimNode(Node):
                                        "trajectory controller is inactive (as on the real robot, nothing answers)")
                 return
             try:
+                # The same trajectory the cell builds, for a FollowJointTrajectory goal that is running.
+                followed = make_trajectory(self.cell.joint_positions(), times, positions, self.cell.limits, velocities)
                 self.cell.start_trajectory(times, positions, velocities)
             except TrajectoryRejected as error:
                 self.get_logger().error(f"trajectory rejected, the arm holds still: {error.reason}")
+                return
+            self.follow_joint_trajectory.topic_trajectory_started(followed)
         self.commands.put(start)
 
     def gripper_callback(self, msg: Float64MultiArray) -> None:
@@ -254,6 +264,8 @@ class SimNode(Node):
             self.objects_now = self.cell.build_scene(plan)
             return self.objects_now
         finally:
+            # The rebuild put the arm home: a running goal's trajectory is gone.
+            self.follow_joint_trajectory.abort_active("sim: the scene was reset (/sim/reset), the arm went home")
             self.runner.resync()
 
     def run(self) -> None:
@@ -266,6 +278,7 @@ class SimNode(Node):
                     break
             self.ur.sync()
             due = self.runner.tick()
+            self.follow_joint_trajectory.update()
             stamp = conv.sim_time_msg(self.cell.sim_time_s)
             if due.clock:
                 self.clock_pub.publish(Clock(clock=stamp))
@@ -346,6 +359,7 @@ def main(args=None) -> int:
         if node is not None:
             node.stopping.set()
             node.camera.close()
+            node.follow_joint_trajectory.close()
         executor.shutdown(timeout_sec=2.0)
         if spinner.is_alive():
             spinner.join(timeout=2.0)

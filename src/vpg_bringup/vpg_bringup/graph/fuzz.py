@@ -66,7 +66,7 @@ def execute_goal(rng: random.Random):
     a.angle = _float(rng, (-7.0, 7.0))
     a.grasp_depth = _float(rng, (0.0, 0.05)) if rng.random() < 0.5 else 0.0
     if rng.random() < 0.5:
-        a.pose.header.frame_id = rng.choice(["base_link", "", "map", _text(rng)])
+        a.pose.header.frame_id = rng.choice(["base", "", "base_link", "map", _text(rng)])
         a.pose.pose.position.x = _float(rng, (-0.8, -0.2))
         a.pose.pose.position.y = _float(rng, (-0.3, 0.3))
         a.pose.pose.position.z = _float(rng, (-0.1, 0.3))

@@ -21,6 +21,7 @@ import time
 import numpy as np
 
 from vpg_executor.recorder import McapRecorder, qos_profiles_yaml
+from vpg_perception.cell_config import ROBOT_FRAME
 
 HEIGHTMAP_TOPIC = "/vpg/heightmap"
 TRANSITION_TOPIC = "/vpg/transitions"
@@ -77,7 +78,7 @@ class InProcessRecorder:
                                                 and np.array_equal(hm.color, last.color))):
             return
         msg = heightmap_to_msg(hm.color, hm.height, hm.resolution, hm.workspace,
-                               Header(stamp=_time_msg(hm.stamp_ns), frame_id="base_link"))
+                               Header(stamp=_time_msg(hm.stamp_ns), frame_id=ROBOT_FRAME))
         self._write(HEIGHTMAP_TOPIC, serialize_message(msg), hm.stamp_ns)
         self._last_heightmap = hm
 
@@ -102,7 +103,7 @@ class InProcessRecorder:
             if phase is not None:
                 msg = PrimitivePhase(primitive=int(sample.primitive), phase=str(phase))
                 msg.header.stamp = _time_msg(stamp_ns)
-                msg.header.frame_id = "base_link"
+                msg.header.frame_id = ROBOT_FRAME
                 self._write(PHASE_TOPIC, serialize_message(msg), stamp_ns)
                 if phase != sample.phase:  # the closing "done"/"failed": no new sample
                     continue
@@ -114,7 +115,7 @@ class InProcessRecorder:
                                     robot_links=[c.robot_link for c in sample.contacts],
                                     normal_force=[float(c.normal_force_n) for c in sample.contacts])
             contacts.header.stamp = _time_msg(stamp_ns)
-            contacts.header.frame_id = "base_link"
+            contacts.header.frame_id = ROBOT_FRAME
             self._write(CONTACTS_TOPIC, serialize_message(contacts), stamp_ns)
             wrench = WrenchStamped()
             wrench.header.stamp = _time_msg(stamp_ns)
@@ -137,7 +138,7 @@ class InProcessRecorder:
                         q_value=float(choice.q_value), explored=bool(choice.explored),
                         grasp_depth=float(choice.grasp_depth_m),
                         heightmap_stamp=_time_msg(step.before.stamp_ns))
-        action.pose.header.frame_id = "base_link"
+        action.pose.header.frame_id = ROBOT_FRAME
         action.pose.pose.position.x, action.pose.pose.position.y = target.x_m, target.y_m
         action.pose.pose.position.z = target.z_m
         (action.pose.pose.orientation.x, action.pose.pose.orientation.y, action.pose.pose.orientation.z,
@@ -149,7 +150,7 @@ class InProcessRecorder:
                          max_force=float(getattr(step.score, "max_force_n", 0.0) or 0.0),
                          contact_stop=bool(getattr(step.score, "contact_stop", False)))
         msg.header.stamp = _time_msg(step.after.stamp_ns)
-        msg.header.frame_id = "base_link"
+        msg.header.frame_id = ROBOT_FRAME
         self._write(TRANSITION_TOPIC, serialize_message(msg), step.after.stamp_ns)
 
     def close(self) -> None:

@@ -1,0 +1,24 @@
+cmake_minimum_required(VERSION 3.10)
+project(control_msgs)
+
+# Only the interfaces this project uses, with the upstream package name and definitions, so their
+# type hashes equal the ones ros2_controllers and the UR driver serve (README.md).
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(action_msgs REQUIRED)
+find_package(builtin_interfaces REQUIRED)
+find_package(geometry_msgs REQUIRED)
+find_package(sensor_msgs REQUIRED)
+find_package(std_msgs REQUIRED)
+find_package(trajectory_msgs REQUIRED)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/JointTolerance.msg"
+  "msg/JointComponentTolerance.msg"
+  "action/FollowJointTrajectory.action"
+  "action/ParallelGripperCommand.action"
+  DEPENDENCIES action_msgs builtin_interfaces geometry_msgs sensor_msgs std_msgs trajectory_msgs
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()
