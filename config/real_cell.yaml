@@ -91,6 +91,17 @@ executor_node:
     gripper_closed_width_m: 0.0
     grasp_success_min_width_m: 0.008
     gripper_timeout_s: 3.0
+    # The gripper driver (docs/real_cell.md "Gripper drivers"). tonydle/OnRobot_ROS2_Driver (namespace
+    # onrobot), as here; the combined tonydle/UR_OnRobot_ROS2: gripper_command_topic
+    # /finger_width_controller/commands, gripper_state_topic /joint_states. The official OnRobot driver:
+    # gripper_interface parallel_gripper_action, gripper_state_topic /joint_states, gripper_joint
+    # grip_stroke, grip_detected_topic /gripper_state_broadcaster/state.
+    gripper_interface: finger_width_topic
+    gripper_command_topic: /onrobot/finger_width_controller/commands
+    gripper_state_topic: /onrobot/joint_states
+    gripper_joint: finger_width
+    gripper_action: /gripper_controller/gripper_cmd
+    grip_detected_topic: ""
     goal_tolerance_rad: 0.01
     goal_time_tolerance_s: 2.0
     # FollowJointTrajectory: the controller aborts when a joint is this far off its path (rad).
@@ -101,7 +112,7 @@ executor_node:
     trajectory_interface: auto
     record_topics: [/camera/camera/color/image_raw, /camera/camera/aligned_depth_to_color/image_raw,
                     /camera/camera/color/camera_info, /vpg/heightmap, /joint_states, /onrobot/joint_states,
-                    /scaled_joint_trajectory_controller/joint_trajectory,
+                    /scaled_joint_trajectory_controller/joint_trajectory, /vpg/executor_trajectory,
                     /onrobot/finger_width_controller/commands, /vpg/transitions, /vpg/executed_action,
                     /force_torque_sensor_broadcaster/wrench, /vpg/executor_phase]
 

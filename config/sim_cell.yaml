@@ -68,6 +68,11 @@
 # The PyBullet cell (vpg_sim_bridge sim_node). Rates are in simulated time.
 sim_node:
   ros__parameters:
+    # OnRobot driver stand-in (gripper_standin.py): finger_width_topic (tonydle's), parallel_gripper_action
+    # (the official driver's action, /joint_states grip_stroke and GripperState), or both; the official
+    # controller's stall_timeout (s).
+    gripper_interface: finger_width_topic
+    gripper_stall_timeout_s: 2.0
     # UR driver stand-in (docs/ur_driver_standin.md). Protective stop when the mean contact |F| of 3
     # control cycles passes this, N (UR5 default Normal-mode force limit); 0 = never.
     protective_stop_force_n: 150.0
@@ -154,6 +159,15 @@ executor_node:
     gripper_closed_width_m: 0.0
     grasp_success_min_width_m: 0.008
     gripper_timeout_s: 2.0
+    # The gripper driver (docs/real_cell.md "Gripper drivers"): finger_width_topic (tonydle drivers;
+    # sim_node's default) or parallel_gripper_action (the official OnRobot driver); the width is joint
+    # gripper_joint of gripper_state_topic (m); grip_detected_topic "" = none.
+    gripper_interface: finger_width_topic
+    gripper_command_topic: /onrobot/finger_width_controller/commands
+    gripper_state_topic: /onrobot/joint_states
+    gripper_joint: finger_width
+    gripper_action: /gripper_controller/gripper_cmd
+    grip_detected_topic: ""
     # Execution watch on /joint_states: final joint tolerance (rad) and time past the end (s).
     goal_tolerance_rad: 0.02
     goal_time_tolerance_s: 2.0
@@ -171,7 +185,7 @@ executor_node:
     # Topics recorded to <record_dir>/<record_name>.mcap when record is true.
     record_topics: [/camera/camera/color/image_raw, /camera/camera/aligned_depth_to_color/image_raw,
                     /camera/camera/color/camera_info, /vpg/heightmap, /joint_states, /onrobot/joint_states,
-                    /scaled_joint_trajectory_controller/joint_trajectory,
+                    /scaled_joint_trajectory_controller/joint_trajectory, /vpg/executor_trajectory,
                     /onrobot/finger_width_controller/commands, /vpg/transitions, /vpg/executed_action,
                     /force_torque_sensor_broadcaster/wrench, /vpg/executor_phase, /sim/contacts]
 

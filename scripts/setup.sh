@@ -1,19 +1,19 @@
 #!/usr/bin/env bash
 # Idempotent set-up of VPG-ROS on a fresh machine: venv on Python 3.11, pinned wheels,
 # the fix of the ROS wheels' CMake paths, the build of vpg_interfaces (and of the upstream interface
-# subsets ur_dashboard_msgs and control_msgs), our Python packages.
+# subsets ur_dashboard_msgs, control_msgs, tf2_msgs and onrobot_gripper_msgs), our Python packages.
 # Each step is skipped when its inputs have not changed since it last succeeded.
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="$ROOT/.venv"
 STAMPS="$VENV/.vpg-stamps"
-BUILD="$ROOT/build/vpg_interfaces"
 PY_PACKAGES=(vpg_perception vpg_sim_bridge vpg_policy vpg_executor vpg_bringup)
 
 say() { echo "[setup] $*"; }
 fail() { echo "[setup] ERROR: $*" >&2; exit 1; }
-digest() { cat "$@" 2>/dev/null | sha256sum | cut -d' ' -f1; }
+# Missing inputs (a package without srv/ or action/) count as empty, not as an error.
+digest() { { cat "$@" 2>/dev/null || true; } | sha256sum | cut -d' ' -f1; }
 stamp_ok() { [[ -f "$STAMPS/$1" && "$(cat "$STAMPS/$1")" == "$2" ]]; }
 stamp_set() { mkdir -p "$STAMPS"; echo "$2" > "$STAMPS/$1"; }
 
@@ -48,112 +48,44 @@ else
   say "wheels up to date"
 fi
 
-IFACE_DIGEST="$(digest "$ROOT"/src/vpg_interfaces/{CMakeLists.txt,package.xml} "$ROOT"/src/vpg_interfaces/{msg,srv,action}/*)-$REQ_DIGEST"
-if ! stamp_ok interfaces "$IFACE_DIGEST"; then
+# Builds the interface package src/<name> into the venv (C and Python type support; about 10 s),
+# unless its definitions are unchanged since the last build (stamp <stamp>); <check> must import.
+build_interfaces() {
+  local name="$1" stamp="$2" check="$3"
+  local build="$ROOT/build/$name" src="$ROOT/src/$name"
+  local want
+  want="$(digest "$src"/{CMakeLists.txt,package.xml} "$src"/{msg,srv,action}/*)-$REQ_DIGEST"
+  if stamp_ok "$stamp" "$want"; then
+    say "$name up to date"
+    return 0
+  fi
   command -v cc >/dev/null 2>&1 || command -v gcc >/dev/null 2>&1 ||
-    fail "no C compiler: vpg_interfaces builds C type support. Install one (Debian: apt-get install build-essential)"
+    fail "no C compiler: $name builds C type support. Install one (Debian: apt-get install build-essential)"
   command -v c++ >/dev/null 2>&1 || command -v g++ >/dev/null 2>&1 ||
     fail "no C++ compiler: install one (Debian: apt-get install build-essential)"
   "$VENV/bin/python" "$ROOT/scripts/fix_wheel_cmake_paths.py"
-  say "building vpg_interfaces into the venv"
-  rm -rf "$BUILD"; mkdir -p "$BUILD"
+  say "building $name into the venv"
+  rm -rf "$build"; mkdir -p "$build"
   export AMENT_PREFIX_PATH="$VENV" PATH="$VENV/bin:$PATH"
-  if ! ( cd "$BUILD" &&
-         cmake "$ROOT/src/vpg_interfaces" -DCMAKE_INSTALL_PREFIX="$VENV" -DBUILD_TESTING=OFF \
-               -DPython3_EXECUTABLE="$VENV/bin/python" > "$BUILD/configure.log" 2>&1 &&
-         cmake --build . -j "$(nproc)" > "$BUILD/build.log" 2>&1 &&
-         cmake --install . > "$BUILD/install.log" 2>&1 ); then
-    tail -n 30 "$BUILD"/*.log >&2
-    fail "building vpg_interfaces failed; the logs are in $BUILD"
+  if ! ( cd "$build" &&
+         cmake "$src" -DCMAKE_INSTALL_PREFIX="$VENV" -DBUILD_TESTING=OFF \
+               -DPython3_EXECUTABLE="$VENV/bin/python" > "$build/configure.log" 2>&1 &&
+         cmake --build . -j "$(nproc)" > "$build/build.log" 2>&1 &&
+         cmake --install . > "$build/install.log" 2>&1 ); then
+    tail -n 30 "$build"/*.log >&2
+    fail "building $name failed; the logs are in $build"
   fi
-  "$VENV/bin/python" -c 'from vpg_interfaces.msg import Heightmap' ||
-    fail "vpg_interfaces built but does not import; see $BUILD/*.log"
-  stamp_set interfaces "$IFACE_DIGEST"
-else
-  say "vpg_interfaces up to date"
-fi
+  "$VENV/bin/python" -c "$check" || fail "$name built but does not import; see $build/*.log"
+  stamp_set "$stamp" "$want"
+}
 
-# The UR driver's RobotMode/SafetyMode (src/ur_dashboard_msgs/README.md): not on PyPI, built the same way.
-UR_MSGS_BUILD="$ROOT/build/ur_dashboard_msgs"
-UR_MSGS_DIGEST="$(digest "$ROOT"/src/ur_dashboard_msgs/{CMakeLists.txt,package.xml} "$ROOT"/src/ur_dashboard_msgs/msg/*)-$REQ_DIGEST"
-if ! stamp_ok ur_dashboard_msgs "$UR_MSGS_DIGEST"; then
-  command -v cc >/dev/null 2>&1 || command -v gcc >/dev/null 2>&1 ||
-    fail "no C compiler: ur_dashboard_msgs builds C type support. Install one (Debian: apt-get install build-essential)"
-  command -v c++ >/dev/null 2>&1 || command -v g++ >/dev/null 2>&1 ||
-    fail "no C++ compiler: install one (Debian: apt-get install build-essential)"
-  "$VENV/bin/python" "$ROOT/scripts/fix_wheel_cmake_paths.py"
-  say "building ur_dashboard_msgs into the venv"
-  rm -rf "$UR_MSGS_BUILD"; mkdir -p "$UR_MSGS_BUILD"
-  export AMENT_PREFIX_PATH="$VENV" PATH="$VENV/bin:$PATH"
-  if ! ( cd "$UR_MSGS_BUILD" &&
-         cmake "$ROOT/src/ur_dashboard_msgs" -DCMAKE_INSTALL_PREFIX="$VENV" -DBUILD_TESTING=OFF \
-               -DPython3_EXECUTABLE="$VENV/bin/python" > "$UR_MSGS_BUILD/configure.log" 2>&1 &&
-         cmake --build . -j "$(nproc)" > "$UR_MSGS_BUILD/build.log" 2>&1 &&
-         cmake --install . > "$UR_MSGS_BUILD/install.log" 2>&1 ); then
-    tail -n 30 "$UR_MSGS_BUILD"/*.log >&2
-    fail "building ur_dashboard_msgs failed; the logs are in $UR_MSGS_BUILD"
-  fi
-  "$VENV/bin/python" -c 'from ur_dashboard_msgs.msg import RobotMode, SafetyMode' ||
-    fail "ur_dashboard_msgs built but does not import; see $UR_MSGS_BUILD/*.log"
-  stamp_set ur_dashboard_msgs "$UR_MSGS_DIGEST"
-else
-  say "ur_dashboard_msgs up to date"
-fi
-
-# control_msgs' FollowJointTrajectory and ParallelGripperCommand (src/control_msgs/README.md): not on
-# PyPI, built the same way.
-CTRL_MSGS_BUILD="$ROOT/build/control_msgs"
-CTRL_MSGS_DIGEST="$(digest "$ROOT"/src/control_msgs/{CMakeLists.txt,package.xml} "$ROOT"/src/control_msgs/{msg,action}/*)-$REQ_DIGEST"
-if ! stamp_ok control_msgs "$CTRL_MSGS_DIGEST"; then
-  command -v cc >/dev/null 2>&1 || command -v gcc >/dev/null 2>&1 ||
-    fail "no C compiler: control_msgs builds C type support. Install one (Debian: apt-get install build-essential)"
-  command -v c++ >/dev/null 2>&1 || command -v g++ >/dev/null 2>&1 ||
-    fail "no C++ compiler: install one (Debian: apt-get install build-essential)"
-  "$VENV/bin/python" "$ROOT/scripts/fix_wheel_cmake_paths.py"
-  say "building control_msgs into the venv"
-  rm -rf "$CTRL_MSGS_BUILD"; mkdir -p "$CTRL_MSGS_BUILD"
-  export AMENT_PREFIX_PATH="$VENV" PATH="$VENV/bin:$PATH"
-  if ! ( cd "$CTRL_MSGS_BUILD" &&
-         cmake "$ROOT/src/control_msgs" -DCMAKE_INSTALL_PREFIX="$VENV" -DBUILD_TESTING=OFF \
-               -DPython3_EXECUTABLE="$VENV/bin/python" > "$CTRL_MSGS_BUILD/configure.log" 2>&1 &&
-         cmake --build . -j "$(nproc)" > "$CTRL_MSGS_BUILD/build.log" 2>&1 &&
-         cmake --install . > "$CTRL_MSGS_BUILD/install.log" 2>&1 ); then
-    tail -n 30 "$CTRL_MSGS_BUILD"/*.log >&2
-    fail "building control_msgs failed; the logs are in $CTRL_MSGS_BUILD"
-  fi
-  "$VENV/bin/python" -c 'from control_msgs.action import FollowJointTrajectory, ParallelGripperCommand' ||
-    fail "control_msgs built but does not import; see $CTRL_MSGS_BUILD/*.log"
-  stamp_set control_msgs "$CTRL_MSGS_DIGEST"
-else
-  say "control_msgs up to date"
-fi
-
-# tf2_msgs' TFMessage, for /tf_static (src/tf2_msgs/README.md): not on PyPI, built the same way.
-TF2_MSGS_BUILD="$ROOT/build/tf2_msgs"
-TF2_MSGS_DIGEST="$(digest "$ROOT"/src/tf2_msgs/{CMakeLists.txt,package.xml} "$ROOT"/src/tf2_msgs/msg/*)-$REQ_DIGEST"
-if ! stamp_ok tf2_msgs "$TF2_MSGS_DIGEST"; then
-  command -v cc >/dev/null 2>&1 || command -v gcc >/dev/null 2>&1 ||
-    fail "no C compiler: tf2_msgs builds C type support. Install one (Debian: apt-get install build-essential)"
-  command -v c++ >/dev/null 2>&1 || command -v g++ >/dev/null 2>&1 ||
-    fail "no C++ compiler: install one (Debian: apt-get install build-essential)"
-  "$VENV/bin/python" "$ROOT/scripts/fix_wheel_cmake_paths.py"
-  say "building tf2_msgs into the venv"
-  rm -rf "$TF2_MSGS_BUILD"; mkdir -p "$TF2_MSGS_BUILD"
-  export AMENT_PREFIX_PATH="$VENV" PATH="$VENV/bin:$PATH"
-  if ! ( cd "$TF2_MSGS_BUILD" &&
-         cmake "$ROOT/src/tf2_msgs" -DCMAKE_INSTALL_PREFIX="$VENV" -DBUILD_TESTING=OFF \
-               -DPython3_EXECUTABLE="$VENV/bin/python" > "$TF2_MSGS_BUILD/configure.log" 2>&1 &&
-         cmake --build . -j "$(nproc)" > "$TF2_MSGS_BUILD/build.log" 2>&1 &&
-         cmake --install . > "$TF2_MSGS_BUILD/install.log" 2>&1 ); then
-    tail -n 30 "$TF2_MSGS_BUILD"/*.log >&2
-    fail "building tf2_msgs failed; the logs are in $TF2_MSGS_BUILD"
-  fi
-  "$VENV/bin/python" -c 'from tf2_msgs.msg import TFMessage' ||
-    fail "tf2_msgs built but does not import; see $TF2_MSGS_BUILD/*.log"
-  stamp_set tf2_msgs "$TF2_MSGS_DIGEST"
-else
-  say "tf2_msgs up to date"
-fi
+# Ours, then subsets of upstream packages that are not on PyPI, each identical to its upstream
+# definitions so the type hashes match a robot PC's (their README says where they come from).
+build_interfaces vpg_interfaces interfaces 'from vpg_interfaces.msg import Heightmap'
+build_interfaces ur_dashboard_msgs ur_dashboard_msgs 'from ur_dashboard_msgs.msg import RobotMode, SafetyMode'
+build_interfaces control_msgs control_msgs 'from control_msgs.action import FollowJointTrajectory, ParallelGripperCommand'
+build_interfaces tf2_msgs tf2_msgs 'from tf2_msgs.msg import TFMessage'
+build_interfaces onrobot_gripper_msgs onrobot_gripper_msgs 'from onrobot_gripper_msgs.msg import GripperState'
 
 PKG_DIGEST="$(digest "$ROOT"/src/*/setup.py "$ROOT"/src/*/setup.cfg "$ROOT"/src/*/package.xml "$ROOT"/src/*/csrc/*.c)"
 # The compiled heightmap kernel lives in the source tree (editable install): rebuild if it is gone.

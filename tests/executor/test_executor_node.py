@@ -179,7 +179,7 @@ def check_bag(path: pathlib.Path, expected_transitions: int, expected_actions: i
     with AnyReader([path]) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
         trajectories = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages()
-                        if c.topic == "/scaled_joint_trajectory_controller/joint_trajectory"]
+                        if c.topic == "/vpg/executor_trajectory"]
     ros2_counts = {}
     for message in read_ros2_messages(str(path)):
         ros2_counts[message.channel.topic] = ros2_counts.get(message.channel.topic, 0) + 1
@@ -219,7 +219,7 @@ class Cell:
         node.create_subscription(Transition, "/vpg/transitions", self.transitions.append, 10)
         node.create_subscription(JointState, "/joint_states", self.joints.append, 50)
         node.create_subscription(Heightmap, "/vpg/heightmap", self.heightmaps.append, 2)
-        node.create_subscription(JointTrajectory, "/scaled_joint_trajectory_controller/joint_trajectory",
+        node.create_subscription(JointTrajectory, "/vpg/executor_trajectory",
                                  self.trajectories.append, 10)
         node.create_subscription(Float64MultiArray, "/onrobot/finger_width_controller/commands",
                                  self.gripper.append, 10)

@@ -39,7 +39,8 @@ def grasp_at(xy) -> Action:
     x, y = xy
     row, col = CELL.workspace.xy_to_pixel(x, y, CELL.heightmap_resolution)
     action = Action(primitive=Action.GRASP, pixel_row=row, pixel_col=col, rotation_index=0, angle=0.0)
-    action.pose.header.frame_id = "base_link"
+    # Empty: the executor takes the numbers in its own robot frame (base).
+    action.pose.header.frame_id = ""
     action.pose.pose.position.x, action.pose.pose.position.y = float(x), float(y)
     return action
 

@@ -21,10 +21,13 @@ def test_trajectory_message_drops_the_start_sample_and_keeps_times():
     np.testing.assert_allclose(last.positions, config.home + 0.2)
 
 
-def test_finger_width_reading():
-    assert finger_width(JointState(name=["finger_width"], position=[0.05])) == 0.05
-    assert finger_width(JointState(name=["left", "right"], position=[0.02, 0.02])) == pytest.approx(0.04)
-    assert finger_width(JointState()) is None
+def test_finger_width_is_the_configured_joint_only():
+    assert finger_width(JointState(name=["finger_width"], position=[0.05]), "finger_width") == 0.05
+    assert finger_width(JointState(name=["shoulder_pan_joint", "grip_stroke"], position=[1.2, 0.03]),
+                        "grip_stroke") == 0.03
+    # No guessing from other joints: a message without the configured one has no width.
+    assert finger_width(JointState(name=["left", "right"], position=[0.02, 0.02]), "finger_width") is None
+    assert finger_width(JointState(), "finger_width") is None
 
 
 def test_control_msgs_absence_is_a_clear_message():

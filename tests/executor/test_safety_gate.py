@@ -23,6 +23,7 @@ from vpg_interfaces.action import ExecutePrimitive  # noqa: E402
 from vpg_interfaces.msg import Action  # noqa: E402
 
 from vpg_executor.config import ExecutorConfig  # noqa: E402
+from vpg_executor.ros_motion import SENT_TRAJECTORY_TOPIC  # noqa: E402
 from vpg_perception import ur_driver_interface as ur  # noqa: E402
 from vpg_perception.cell_config import load_cell_config, read_node_parameters  # noqa: E402
 
@@ -64,7 +65,8 @@ class Cell:
         self.diagnostics: list[dict] = []
         node.create_subscription(Clock, "/clock", lambda m: self.clock_s.append(m.clock.sec + m.clock.nanosec * 1e-9), 10)
         node.create_subscription(JointState, "/joint_states", self.joints.append, 50)
-        node.create_subscription(JointTrajectory, ur.TRAJECTORY_TOPIC, self.sent.append, 50)
+        # What the executor sent, over the topic or as an action goal.
+        node.create_subscription(JointTrajectory, SENT_TRAJECTORY_TOPIC, self.sent.append, 50)
         node.create_subscription(DiagnosticArray, "/diagnostics", self._diagnostics, 10)
         assert self.client.wait_for_server(timeout_sec=60.0), "executor_node's /vpg/execute not found"
         assert self.sim_parameters.wait_for_services(timeout_sec=60.0)
@@ -215,7 +217,11 @@ def test_a_protective_stop_from_a_collision_latches_until_unlock_play_and_rearm(
     assert status == GoalStatus.STATUS_ABORTED and "PROTECTIVE_STOP" in result.message, result.message
     refused = cell.call("/vpg/rearm")
     assert not refused.success and "PROTECTIVE_STOP" in refused.message
-    assert spin_until(cell.node, lambda: cell.call(ur.DASHBOARD_UNLOCK_PROTECTIVE_STOP).success, 60.0)
+    # The controller refuses an unlock within 5 s of the stop (sim time here).
+    stopped_at = cell.now_s()
+    assert spin_until(cell.node, lambda: cell.now_s() > stopped_at + ur.PROTECTIVE_STOP_UNLOCK_DELAY_S, 120.0)
+    unlocked = cell.call(ur.DASHBOARD_UNLOCK_PROTECTIVE_STOP)
+    assert unlocked.success, unlocked.message
     cell.set_sim(protective_stop_force_n=150.0)
     assert cell.call(ur.DASHBOARD_PLAY).success
     assert_nothing_sent_until_rearm(cell, "PROTECTIVE_STOP")

@@ -185,7 +185,7 @@ def test_bad_graph_is_refused_with_a_reason(tmp_path):
 
 
 def test_shipped_graphs_resolve(tmp_path):
-    for name in ("sim", "real"):
+    for name in ("sim", "real", "real_standin"):
         out = subprocess.run([str(VENV_BIN / "vpg"), "launch", name, "--dry-run", "--record", "x"],
                              capture_output=True, text=True, timeout=60)
         assert out.returncode == 0, out.stderr

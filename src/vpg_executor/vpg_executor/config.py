@@ -17,6 +17,8 @@ import numpy as np
 
 from vpg_perception.cell_config import BUILTIN_SIM_CELL, read_node_parameters
 
+from .gripper_interface import check_settings as check_gripper_settings
+
 
 @dataclasses.dataclass(frozen=True)
 class MotionLimits:
@@ -94,6 +96,18 @@ class ExecutorConfig:
     # full-speed grasp; tests/executor/test_follow_joint_trajectory_graph.py checks it stays under half).
     path_tolerance_rad: float = 0.1
     gripper_timeout_s: float = 2.0
+    # The gripper driver (gripper_interface.py; docs/real_cell.md "Gripper drivers"): finger_width_topic
+    # (tonydle/OnRobot_ROS2_Driver, tonydle/UR_OnRobot_ROS2: a Float64MultiArray of the opening on
+    # gripper_command_topic) or parallel_gripper_action (the official OnRobot driver:
+    # control_msgs/ParallelGripperCommand on gripper_action). The opening is joint gripper_joint of
+    # gripper_state_topic (metres) and nothing else; grip_detected_topic, where the driver has one
+    # (onrobot_gripper_msgs/GripperState), is read too ("" = none).
+    gripper_interface: str = "finger_width_topic"
+    gripper_command_topic: str = "/onrobot/finger_width_controller/commands"
+    gripper_state_topic: str = "/onrobot/joint_states"
+    gripper_joint: str = "finger_width"
+    gripper_action: str = "/gripper_controller/gripper_cmd"
+    grip_detected_topic: str = ""
     # Contact guards on the flange wrench (/force_torque_sensor_broadcaster/wrench), newtons: a grasp
     # descent stops once the filtered |F| passes contact_force_limit_n (the fingers may touch nothing
     # before they close), a push once it passes push_force_limit_n (pushes touch on purpose; this
@@ -159,6 +173,8 @@ class ExecutorConfig:
         if self.force_filter_samples < 1 or self.guarded_speed_m_s <= 0:
             raise ValueError(f"force_filter_samples must be >= 1 and guarded_speed_m_s > 0, got "
                              f"{self.force_filter_samples}, {self.guarded_speed_m_s}")
+        check_gripper_settings(self.gripper_interface, self.gripper_command_topic, self.gripper_state_topic,
+                               self.gripper_joint, self.gripper_action)
         if not 0.0 < self.speed_scaling <= 1.0:
             raise ValueError(f"speed_scaling must be in (0, 1], got {self.speed_scaling}")
         if self.num_rotations < 2 or self.num_rotations % 2:

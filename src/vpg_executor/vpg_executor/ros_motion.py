@@ -1,6 +1,7 @@
-"""MotionBackend over the driver topics (the UR driver's scaled_joint_trajectory_controller and the
-OnRobot finger-width controller), for the executor node. Blocking calls run in an action or loop
-thread while the node's MultiThreadedExecutor keeps the /joint_states callbacks flowing.
+"""MotionBackend over the driver topics (the UR driver's scaled_joint_trajectory_controller; the
+OnRobot gripper over either driver's interface, ros_gripper), for the executor node. Blocking calls
+run in an action or loop thread while the node's MultiThreadedExecutor keeps the /joint_states
+callbacks flowing.
 
 The wrench of the UR driver's force_torque_sensor_broadcaster (``WRENCH_TOPIC``; sim_node sends
 the same) is kept in order of arrival. A guarded motion (``execute(..., guard=...)``) feeds every
@@ -31,20 +32,20 @@ from rclpy.action import ActionClient
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from trajectory_msgs.msg import JointTrajectoryPoint
 
 from .config import ExecutorConfig
 from .force_guard import ForceGuard, is_free
+from .gripper_interface import joint_width
 from .motion import Cancelled, ContactStop, MotionError
 from .robot_ready import REARM_SERVICE, RobotNotReady, ScaledClock
+from .ros_gripper import RosGripper
 from .trajectory import ExecutionWatch, PlannedTrajectory, plan_stop
 
 TRAJECTORY_TOPIC = "/scaled_joint_trajectory_controller/joint_trajectory"
-GRIPPER_TOPIC = "/onrobot/finger_width_controller/commands"
+SENT_TRAJECTORY_TOPIC = "/vpg/executor_trajectory"
 JOINT_STATES_TOPIC = "/joint_states"
-GRIPPER_STATES_TOPIC = "/onrobot/joint_states"
 WRENCH_TOPIC = "/force_torque_sensor_broadcaster/wrench"
 # Sensor data QoS: best effort matches a reliable publisher (the UR driver's, sim_node's) and a
 # best-effort one. Deep enough for a second of 125 Hz samples should the process stall.
@@ -105,21 +106,15 @@ def wrench_array(msg: WrenchStamped) -> np.ndarray:
     return np.array([f.x, f.y, f.z, t.x, t.y, t.z], dtype=float)
 
 
-def finger_width(msg: JointState) -> float | None:
-    """Finger opening (m) from an /onrobot/joint_states message: a joint named like ``*width*``,
-    else the sum of two finger joints, else the first position."""
-    if not msg.position:
-        return None
-    for name, value in zip(msg.name, msg.position):
-        if "width" in name:
-            return float(value)
-    if len(msg.position) == 2:
-        return float(msg.position[0] + msg.position[1])
-    return float(msg.position[0])
+def finger_width(msg: JointState, joint: str) -> float | None:
+    """Finger opening (m): the position of ``joint`` (gripper_joint) in a gripper JointState, or
+    None when the message has no such joint; no other joint stands in for it."""
+    return joint_width(msg.name, msg.position, joint)
 
 
 class RosTopicBackend:
-    """Publishes trajectories and gripper widths, watches /joint_states and /onrobot/joint_states.
+    """Publishes trajectories, watches /joint_states; the gripper over the configured driver
+    interface (``self.gripper``, ros_gripper.RosGripper).
 
     ``now_s()`` is the node clock (sim time under use_sim_time); a wall-clock guard of
     ``wall_timeout_factor`` x the trajectory time (+ 10 s) ends a wait whose clock has stopped.
@@ -132,15 +127,14 @@ class RosTopicBackend:
         self._joints: np.ndarray | None = None
         self._velocities = np.zeros(6)
         self._joints_time_s = 0.0
-        self._width: float | None = None
-        # (header stamp s, width m) since the last gripper command, bounded.
-        self._width_history: collections.deque = collections.deque(maxlen=500)
         self.trajectory_pub = node.create_publisher(JointTrajectoryMsg, TRAJECTORY_TOPIC, 10)
-        self.gripper_pub = node.create_publisher(Float64MultiArray, GRIPPER_TOPIC, 10)
+        # Every trajectory sent, whichever interface carries it (an action goal is not on any
+        # topic), so that a bag and a test see what the arm was told.
+        self.sent_pub = node.create_publisher(JointTrajectoryMsg, SENT_TRAJECTORY_TOPIC, 10)
         node.create_subscription(JointState, JOINT_STATES_TOPIC, self.joint_states_callback, 50,
                                  callback_group=callback_group)
-        node.create_subscription(JointState, GRIPPER_STATES_TOPIC, self.gripper_states_callback, 50,
-                                 callback_group=callback_group)
+        # The gripper's topics or action, as gripper_interface says (config: gripper_*).
+        self.gripper = RosGripper(node, config, callback_group, lambda: self.config, self.check_ready)
         self._wrench: np.ndarray | None = None
         # Joints measured while the latest wrench read free of contact: where a contact stop goes.
         self._free_q: np.ndarray | None = None
@@ -247,9 +241,13 @@ class RosTopicBackend:
                                                time_from_start=Duration(sec=sec, nanosec=nanosec)))
         self._send(msg)
 
+    def _publish_topic(self, msg: JointTrajectoryMsg) -> None:
+        self.trajectory_pub.publish(msg)
+        self.sent_pub.publish(msg)
+
     def _send(self, msg: JointTrajectoryMsg) -> None:
         """Replace the running trajectory by ``msg`` (a hold or a brake)."""
-        self.trajectory_pub.publish(msg)
+        self._publish_topic(msg)
 
     def _scaling(self) -> float | None:
         return None if self.robot is None else self.robot.scaling()
@@ -326,14 +324,6 @@ class RosTopicBackend:
         return ContactStop(f"{trajectory.label} stopped on contact: {guard.filtered_n:.1f} N > {guard.limit_n:.1f} N "
                            f"(largest {guard.max_force_n:.1f} N); arm back where it was free", guard)
 
-    def gripper_states_callback(self, msg: JointState) -> None:
-        width = finger_width(msg)
-        if width is not None:
-            stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-            with self._lock:
-                self._width = width
-                self._width_history.append((stamp, width))
-
     def has_state(self) -> bool:
         with self._lock:
             return self._joints is not None
@@ -365,7 +355,7 @@ class RosTopicBackend:
         self._check_wrench(trajectory, guard)
         cursor = self._wrench_cursor()
         start_s = self.now_s()
-        self.trajectory_pub.publish(to_msg(trajectory))
+        self._publish_topic(to_msg(trajectory))
         # Deadlines in trajectory time, which the scaled controller advances by the speed scaling:
         # a slow slider or a pause does not time a motion out (nor the wall-clock guard).
         scaled, scaled_wall = ScaledClock(start_s), ScaledClock(time.monotonic())
@@ -397,43 +387,22 @@ class RosTopicBackend:
             time.sleep(0.004)
 
     def command_gripper(self, width_m: float, should_stop: Callable[[], bool]) -> float:
-        """Publish the width, then wait (in the gripper's own state stamps, so a slow simulator is
-        no problem) until the width is at the target or has stalled on an object for 0.15 s."""
-        self.check_ready("gripper command")
-        with self._lock:
-            self._width_history.clear()
-        self.gripper_pub.publish(Float64MultiArray(data=[float(width_m)]))
-        wall_deadline = time.monotonic() + self.config.gripper_timeout_s * 3.0 + 5.0
-        while time.monotonic() < wall_deadline:
-            if should_stop():
-                raise Cancelled("cancelled while the gripper moved")
-            with self._lock:
-                history = list(self._width_history)
-            if history:
-                first_stamp, latest_stamp, latest = history[0][0], history[-1][0], history[-1][1]
-                if abs(latest - width_m) < 1e-3:
-                    return latest
-                recent = [w for t, w in history if t >= latest_stamp - 0.15]
-                if latest_stamp - first_stamp >= 0.3 and max(recent) - min(recent) < 5e-4:
-                    return latest
-                if latest_stamp - first_stamp >= self.config.gripper_timeout_s:
-                    return latest
-            time.sleep(0.01)
-        if self._width is None:
-            raise MotionError(f"no {GRIPPER_STATES_TOPIC} received; is the gripper driver running?")
-        return float(self._width)
+        """Move the fingers towards ``width_m`` (topic or action, as configured) and wait until they
+        stop; the width they stopped at (m)."""
+        return self.gripper.command(width_m, should_stop)
 
     def gripper_width(self) -> float:
-        with self._lock:
-            if self._width is None:
-                raise MotionError(f"no {GRIPPER_STATES_TOPIC} received; is the gripper driver running?")
-            return float(self._width)
+        """The opening (m) from joint gripper_joint; MotionError saying why while it is unknown."""
+        return self.gripper.width()
+
+    def grip_detected(self) -> bool | None:
+        """The driver's grip_detected (grip_detected_topic), or None where there is none."""
+        return self.gripper.grip_detected()
 
 
 # --- FollowJointTrajectory ------------------------------------------------------------------------
 
 TRAJECTORY_ACTION = "/scaled_joint_trajectory_controller/follow_joint_trajectory"
-GRIPPER_ACTION = "/onrobot/gripper_action"
 TRAJECTORY_INTERFACES = ("auto", "follow_joint_trajectory", "topic")
 # How long ``auto`` looks for the action at start: the driver (or sim_node) may come up in the same
 # launch, and sim_node offers it only once its cell is built (2-6 s on a loaded 2-core machine).
@@ -525,31 +494,27 @@ def describe_result(label: str, code: int, error_string: str, config: ExecutorCo
 class ControlMsgsBackend(RosTopicBackend):
     """The same backend over the UR driver's FollowJointTrajectory (``TRAJECTORY_ACTION``), with
     explicit path and goal tolerances, so that the controller itself aborts a blocked arm and
-    reports why; the gripper over the OnRobot driver's ParallelGripperCommand (``GRIPPER_ACTION``)
-    where that server exists, else over its topic. Holds and brakes are goals too, each preempting
+    reports why; the gripper as in RosTopicBackend (gripper_interface). Holds and brakes are goals too, each preempting
     the one before; a stop of the robot cancels the running goal (the controller holds the arm,
     and Play does not resume it), and nothing else is sent. Needs control_msgs; raises
     RuntimeError saying so where it is not installed."""
 
     def __init__(self, node, config: ExecutorConfig, callback_group,
-                 trajectory_action: str = TRAJECTORY_ACTION, gripper_action: str = GRIPPER_ACTION):
+                 trajectory_action: str = TRAJECTORY_ACTION):
         ok, why = control_msgs_available()
         if not ok:
             raise RuntimeError(why)
-        from control_msgs.action import FollowJointTrajectory, ParallelGripperCommand
+        from control_msgs.action import FollowJointTrajectory
         from control_msgs.msg import JointTolerance
         from .ros_action_client import LockedActionClient
 
         super().__init__(node, config, callback_group)
-        self._follow_type, self._gripper_type, self._tolerance_type = (FollowJointTrajectory, ParallelGripperCommand,
-                                                                       JointTolerance)
-        self._trajectory_action, self._gripper_action = trajectory_action, gripper_action
+        self._follow_type, self._tolerance_type = FollowJointTrajectory, JointTolerance
+        self._trajectory_action = trajectory_action
         self._follow = LockedActionClient(node, FollowJointTrajectory, trajectory_action, callback_group=callback_group)
-        self._gripper = LockedActionClient(node, ParallelGripperCommand, gripper_action, callback_group=callback_group)
         self._goal_lock = threading.Lock()
         # The send future of the latest goal (a motion, a hold or a brake): what a stop cancels.
         self._latest = None
-        self._gripper_topic_logged = False
 
     def _goal(self, msg: JointTrajectoryMsg):
         # Explicit tolerances for every joint: the driver's defaults (goal_time 0) would wait for ever.
@@ -564,6 +529,7 @@ class ControlMsgsBackend(RosTopicBackend):
 
     def _send_goal(self, msg: JointTrajectoryMsg):
         future = self._follow.send_goal_async(self._goal(msg))
+        self.sent_pub.publish(msg)
         with self._goal_lock:
             self._latest = future
         return future
@@ -655,31 +621,3 @@ class ControlMsgsBackend(RosTopicBackend):
         if response.status == _STATUS_CANCELED:
             raise MotionError(f"{label}: the goal was cancelled outside the executor (another client?); the arm holds")
         raise MotionError(describe_result(label, code, text, self.config))
-
-    def command_gripper(self, width_m: float, should_stop: Callable[[], bool]) -> float:
-        if not self._gripper.server_is_ready():
-            if not self._gripper_topic_logged:
-                self._gripper_topic_logged = True
-                self.node.get_logger().info(f"no {self._gripper_action} server: the gripper goes over {GRIPPER_TOPIC}")
-            return super().command_gripper(width_m, should_stop)
-        self.check_ready("gripper command")
-        goal = self._gripper_type.Goal()
-        goal.command = JointState(name=["finger_width"], position=[float(width_m)])
-        handle = self._wait(self._gripper.send_goal_async(goal), 5.0, should_stop)
-        if handle is None or not handle.accepted:
-            raise MotionError("the gripper driver did not accept the command")
-        result = self._wait(handle.get_result_async(), self.config.gripper_timeout_s * 3.0, should_stop)
-        if result is None:
-            handle.cancel_goal_async()
-            raise Cancelled("cancelled while the gripper moved") if should_stop() else MotionError("gripper timed out")
-        width = finger_width(result.result.state)
-        return float(width if width is not None else self.gripper_width())
-
-    def _wait(self, future, timeout_s: float, should_stop: Callable[[], bool]):
-        """The future's result, or None on ``should_stop()`` or the time-out."""
-        deadline = time.monotonic() + timeout_s
-        while not future.done():
-            if should_stop() or time.monotonic() > deadline:
-                return None
-            time.sleep(0.005)
-        return future.result()

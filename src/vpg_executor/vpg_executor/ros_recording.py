@@ -23,7 +23,8 @@ from .recorder import McapRecorder, qos_profiles_yaml
 DEFAULT_RECORD_TOPICS = [
     "/camera/camera/color/image_raw", "/camera/camera/aligned_depth_to_color/image_raw",
     "/camera/camera/color/camera_info", "/vpg/heightmap", "/joint_states", "/onrobot/joint_states",
-    "/scaled_joint_trajectory_controller/joint_trajectory", "/onrobot/finger_width_controller/commands",
+    "/scaled_joint_trajectory_controller/joint_trajectory", "/vpg/executor_trajectory",
+    "/onrobot/finger_width_controller/commands",
     "/vpg/transitions", "/vpg/executed_action", "/force_torque_sensor_broadcaster/wrench", "/vpg/executor_phase",
     "/sim/contacts",
 ]

@@ -2,7 +2,9 @@
 
 Only the main thread touches the cell: it steps physics (SimRunner) and runs the commands that the
 subscriptions and /sim/reset (executor thread) queue for it. Camera frames render in a child process
-(CameraStream), so a render never holds up physics. Every stamp is simulated time, also on /clock.
+(CameraStream), so a render never holds up physics. Every stamp is simulated time, also on /clock;
+with ``stamp_clock: wall`` (the real cell's stand-in, config/graphs/real_standin.yaml) every stamp is
+the node clock at publication instead, as the real drivers stamp, and there is no /clock.
 
 /sim/reset checks the whole request in the executor thread first (``SimCell.plan_scene``: object
 count up to ``max_objects``, seed, the test-case file under the test-case roots, read and checked
@@ -49,7 +51,6 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from vpg_interfaces.msg import ContactState, SceneState
@@ -62,6 +63,7 @@ from vpg_sim_bridge.camera_stream import CameraStream
 from vpg_sim_bridge.cell import SimCell, TrajectoryRejected
 from vpg_sim_bridge.contacts import force_magnitude
 from vpg_sim_bridge.follow_joint_trajectory_server import FollowJointTrajectoryServer
+from vpg_sim_bridge.gripper_standin_ros import GripperDriverStandIn
 from vpg_sim_bridge.node_params import NODE_DEFAULTS, TEST_CASE_ROOTS, TRUE_CAMERA_POSE, shared_defaults
 from vpg_sim_bridge.scenes import ScenePlan
 from vpg_sim_bridge.sim_runner import RunnerSettings, SimRunner
@@ -82,6 +84,13 @@ CONTACTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliabilit
                           durability=DurabilityPolicy.VOLATILE)
 # sim_node's own parameters beyond NODE_DEFAULTS (config/sim_cell.yaml's sim_node section): the UR
 # driver stand-in's are in ur_driver_standin.PARAMETERS.
+# "sim": stamps in simulated time, published on /clock (the sim cell, use_sim_time true). "wall": the
+# node clock (use_sim_time false: the system clock) at publication and no /clock, as the UR, OnRobot
+# and RealSense drivers stamp, so nodes on real_cell.yaml take sim_node for the real cell; then
+# real_time_factor must stay 1, so that trajectory time keeps pace with the stamps. Physics and the
+# rates stay in simulated time either way.
+STAMP_CLOCK = "stamp_clock"
+STAMP_CLOCKS = ("sim", "wall")
 
 
 class QueuedReset:
@@ -146,6 +155,17 @@ class SimNode(Node):
         elif value["camera_view"] != "config":
             raise ValueError(f"camera_view must be 'config' or 'oblique', got {value['camera_view']!r}")
         true_pose = self.declare_parameter(TRUE_CAMERA_POSE, Parameter.Type.DOUBLE_ARRAY).value
+        stamp_clock = self.declare_parameter(STAMP_CLOCK, "sim").value
+        if stamp_clock not in STAMP_CLOCKS:
+            raise ValueError(f"{STAMP_CLOCK} must be 'sim' or 'wall', got {stamp_clock!r}")
+        self.wall_stamps = stamp_clock == "wall"
+        if self.wall_stamps and self.get_parameter("use_sim_time").value:
+            raise ValueError(f"{STAMP_CLOCK}: wall stamps with the node clock, which use_sim_time: true makes the "
+                             "/clock nobody publishes then; set use_sim_time: false (real_cell.yaml does) or "
+                             f"{STAMP_CLOCK}: sim")
+        if self.wall_stamps and float(value["real_time_factor"]) != 1.0:
+            raise ValueError(f"{STAMP_CLOCK}: wall needs real_time_factor 1 (got {value['real_time_factor']}): "
+                             "trajectory time must keep pace with the wall-clock stamps")
         extra_roots = self.declare_parameter(TEST_CASE_ROOTS, Parameter.Type.STRING_ARRAY).value or []
         self.test_case_roots = shipped_test_case_roots() + [pathlib.Path(r).expanduser().resolve()
                                                             for r in extra_roots if r]
@@ -171,9 +191,8 @@ class SimNode(Node):
             value["real_time_factor"], value["clock_rate_hz"], value["joint_state_rate_hz"],
             value["camera_rate_hz"], value["scene_state_rate_hz"], value["wrench_rate_hz"]))
         self.commands: queue.SimpleQueue = queue.SimpleQueue()
-        self.clock_pub = self.create_publisher(Clock, "/clock", 10)
+        self.clock_pub = None if self.wall_stamps else self.create_publisher(Clock, "/clock", 10)
         self.joint_pub = self.create_publisher(JointState, "/joint_states", 10)
-        self.finger_pub = self.create_publisher(JointState, "/onrobot/joint_states", 10)
         self.scene_pub = self.create_publisher(SceneState, "/sim/scene_state", 10)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.wrench_pub = self.create_publisher(WrenchStamped, WRENCH_TOPIC, WRENCH_QOS)
@@ -182,7 +201,8 @@ class SimNode(Node):
                                    bool(value["render_without_subscribers"]), frame_id=shared["camera_frame"])
         self.create_subscription(JointTrajectory, "/scaled_joint_trajectory_controller/joint_trajectory",
                                  self.trajectory_callback, 10)
-        self.create_subscription(Float64MultiArray, "/onrobot/finger_width_controller/commands", self.gripper_callback, 10)
+        # The OnRobot driver interfaces that gripper_interface names (gripper_standin).
+        self.gripper_driver = GripperDriverStandIn(self, self.cell, self.commands)
         self.create_service(ResetScene, "/sim/reset", self.reset_callback)
         self.ur = UrDriverStandIn(self, self.cell)
         self.follow_joint_trajectory = FollowJointTrajectoryServer(self.context, self.cell, self.ur, self.commands,
@@ -195,6 +215,9 @@ class SimNode(Node):
             if param.name == "real_time_factor":
                 if isinstance(param.value, bool) or not isinstance(param.value, (int, float)) or param.value < 0:
                     return SetParametersResult(successful=False, reason="real_time_factor must be >= 0 (0 = unlimited)")
+                if self.wall_stamps and float(param.value) != 1.0:
+                    return SetParametersResult(successful=False, reason=f"real_time_factor stays 1 with {STAMP_CLOCK}: "
+                                                                        "wall (the stamps are wall clock)")
                 checked.append((param.name, float(param.value)))
             elif param.name in STANDIN_RUNTIME:
                 try:
@@ -233,12 +256,6 @@ class SimNode(Node):
                 return
             self.follow_joint_trajectory.topic_trajectory_started(followed)
         self.commands.put(start)
-
-    def gripper_callback(self, msg: Float64MultiArray) -> None:
-        if len(msg.data) != 1:
-            self.get_logger().error(f"gripper command needs one value [width m], got {list(msg.data)}; ignored")
-            return
-        self.commands.put(lambda width=float(msg.data[0]): self.cell.command_gripper(width))
 
     def reset_callback(self, request: ResetScene.Request, response: ResetScene.Response) -> ResetScene.Response:
         num = int(request.num_objects) or self.default_num_objects
@@ -279,14 +296,15 @@ class SimNode(Node):
             self.ur.sync()
             due = self.runner.tick()
             self.follow_joint_trajectory.update()
-            stamp = conv.sim_time_msg(self.cell.sim_time_s)
+            stamp = self.get_clock().now().to_msg() if self.wall_stamps else conv.sim_time_msg(self.cell.sim_time_s)
             if due.clock:
-                self.clock_pub.publish(Clock(clock=stamp))
+                if self.clock_pub is not None:
+                    self.clock_pub.publish(Clock(clock=stamp))
                 self.ur.publish_speed_scaling()
             if due.joint_states:
                 self.joint_pub.publish(conv.joint_state(stamp, self.joint_names, self.cell.joint_positions(),
                                                         self.cell.joint_velocities()))
-                self.finger_pub.publish(conv.joint_state(stamp, ["finger_width"], [self.cell.gripper_width()]))
+                self.gripper_driver.publish(stamp)
             if due.scene_state:
                 states = self.cell.object_states()
                 self.objects_now = sum(s.in_workspace for s in states)
@@ -360,6 +378,7 @@ def main(args=None) -> int:
             node.stopping.set()
             node.camera.close()
             node.follow_joint_trajectory.close()
+            node.gripper_driver.close()
         executor.shutdown(timeout_sec=2.0)
         if spinner.is_alive():
             spinner.join(timeout=2.0)

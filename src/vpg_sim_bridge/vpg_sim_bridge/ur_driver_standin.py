@@ -91,7 +91,7 @@ class UrDriverStandIn:
         if answer.success:
             self._node.get_logger().info(f"{service}: done: {answer.message}")
         else:
-            self._node.get_logger().warning(f"{service}: refused: {answer.message}")
+            self._node.get_logger().warning(f"{service}: refused: {answer.message}", throttle_duration_sec=1.0)
         return response
 
     def check_parameter(self, name: str, value):

@@ -138,7 +138,8 @@ def normal_step(client) -> dict:
 
 
 def trajectories_within_limits(bag: pathlib.Path) -> dict:
-    """Every joint trajectory command in ``bag``, recomputed against the sim cell's joint limits."""
+    """Every joint trajectory the executor sent in ``bag`` (its /vpg/executor_trajectory copy,
+    whichever interface carried it), recomputed against the sim cell's joint limits."""
     import numpy as np
     from rclpy.serialization import deserialize_message
     from trajectory_msgs.msg import JointTrajectory
@@ -149,7 +150,7 @@ def trajectories_within_limits(bag: pathlib.Path) -> dict:
     limits = ExecutorConfig.from_parameters(executor_parameters(find_config_dir())).limits
     count, worst = 0, 0.0
     for record in read_messages(bag):
-        if record.topic != "/scaled_joint_trajectory_controller/joint_trajectory":
+        if record.topic != "/vpg/executor_trajectory":  # whichever interface carried it
             continue
         msg = deserialize_message(record.data, JointTrajectory)
         times = np.array([p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in msg.points])
