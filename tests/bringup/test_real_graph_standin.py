@@ -124,8 +124,9 @@ def test_real_graph_clears_the_standin_cell(tmp_path, rclpy_node):
         assert select.wait_for_service(timeout_sec=60.0), "no /vpg/select_action"
         assert execute.wait_for_server(timeout_sec=60.0), "no /vpg/execute"
         # The node clock of this process is the wall clock (use_sim_time false), as the graph's.
-        assert spin_until(node, lambda: watch.objects_after(0) is not None, 30.0), "no /sim/scene_state"
-        assert watch.objects_after(0) == 2, f"the test case puts 2 cubes in the workspace, scene says {watch.objects}"
+        # The first scene states may come before the test case is placed: wait for its 2 cubes.
+        assert spin_until(node, lambda: watch.objects_after(0) == 2, 60.0), \
+            f"the test case puts 2 cubes in the workspace, scene says {watch.objects}"
         since_ns = node.get_clock().now().nanoseconds
         for _ in range(MAX_ACTIONS):
             # The supervisor's loop: the scene after the last action, then the policy on a heightmap
