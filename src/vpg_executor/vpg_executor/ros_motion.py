@@ -252,6 +252,25 @@ class RosTopicBackend:
     def _scaling(self) -> float | None:
         return None if self.robot is None else self.robot.scaling()
 
+    def _watch_motion(self, trajectory: PlannedTrajectory, should_stop: Callable[[], bool],
+                      guard: ForceGuard | None, start_s: float, cursor: int) -> int:
+        """One look at a running motion, for either interface: raises Cancelled (arm braked),
+        RobotNotReady (the robot stopped), ContactStop (the guard tripped: arm back where it was
+        free) or MotionError (the guard went blind: arm braked); else the wrench cursor to go on from."""
+        if should_stop():
+            self._stop()
+            raise Cancelled(f"cancelled during {trajectory.label}; arm stopped")
+        stopped = self._robot_stopped(trajectory.label)
+        if stopped is not None:
+            raise stopped
+        tripped, cursor = self._feed(guard, start_s, cursor)
+        if tripped:
+            raise self._brake_on_contact(trajectory, guard, start_s, cursor)
+        if self._blind(guard, start_s):
+            self._stop()
+            raise self._blind_error(trajectory, start_s)
+        return cursor
+
     def _check_wrench(self, trajectory: PlannedTrajectory, guard: ForceGuard | None) -> None:
         """A guard with a limit needs the sensor: refused (MotionError) before anything is sent when
         no wrench ever came and ``require_wrench`` is set."""
@@ -362,18 +381,7 @@ class RosTopicBackend:
         watch = ExecutionWatch(trajectory, 0.0, self.config.goal_tolerance_rad, self.config.goal_time_tolerance_s)
         wall_budget_s = 3.0 * (trajectory.duration_s + self.config.goal_time_tolerance_s) + 10.0
         while True:
-            if should_stop():
-                self._stop()
-                raise Cancelled(f"cancelled during {trajectory.label}; arm stopped")
-            stopped = self._robot_stopped(trajectory.label)
-            if stopped is not None:
-                raise stopped
-            tripped, cursor = self._feed(guard, start_s, cursor)
-            if tripped:
-                raise self._brake_on_contact(trajectory, guard, start_s, cursor)
-            if self._blind(guard, start_s):
-                self._stop()
-                raise self._blind_error(trajectory, start_s)
+            cursor = self._watch_motion(trajectory, should_stop, guard, start_s, cursor)
             with self._lock:
                 q = None if self._joints is None else self._joints.copy()
             scaling = self._scaling()
@@ -579,18 +587,7 @@ class ControlMsgsBackend(RosTopicBackend):
         wall_budget_s = 3.0 * (trajectory.duration_s + self.config.goal_time_tolerance_s) + 10.0
         result = None
         while True:
-            if should_stop():
-                self._stop()
-                raise Cancelled(f"cancelled during {trajectory.label}; arm stopped")
-            stopped = self._robot_stopped(trajectory.label)
-            if stopped is not None:
-                raise stopped
-            tripped, cursor = self._feed(guard, start_s, cursor)
-            if tripped:
-                raise self._brake_on_contact(trajectory, guard, start_s, cursor)
-            if self._blind(guard, start_s):
-                self._stop()
-                raise self._blind_error(trajectory, start_s)
+            cursor = self._watch_motion(trajectory, should_stop, guard, start_s, cursor)
             if result is None and sent.done():
                 handle = sent.result()
                 if not handle.accepted:
