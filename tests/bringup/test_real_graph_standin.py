@@ -3,12 +3,13 @@ false) against sim_node standing in for the UR driver, the RG2 driver and realse
 real cell's geometry and wall-clock stamps, cleared by a supervisor of the test's own that calls
 /vpg/select_action and /vpg/execute as a user's would (issue 16: "`vpg launch real` against the
 stand-ins clears a scene end to end")."""
+import os
 import threading
 import time
 
 import pytest
 
-from conftest import CONFIG, ROS_DOMAIN_ID, spin_until, wait_executor_ready, wait_for_future
+from conftest import CONFIG, spin_until, wait_executor_ready, wait_for_future
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -119,7 +120,9 @@ def test_real_graph_clears_the_standin_cell(tmp_path, rclpy_node):
     steps = []
     with open(log_path, "w") as log, \
             launched_graph("real_standin", params=[f"sim_node:test_case={case}"], log_stream=log,
-                           domain_id=int(ROS_DOMAIN_ID)) as graph:
+                           # The domain this process's rclpy_node is on: an earlier launched_graph
+                           # (the fuzz test's) may have moved the process off conftest's.
+                           domain_id=int(os.environ["ROS_DOMAIN_ID"])) as graph:
         wait_executor_ready(node, timeout_s=120.0)
         assert select.wait_for_service(timeout_sec=60.0), "no /vpg/select_action"
         assert execute.wait_for_server(timeout_sec=60.0), "no /vpg/execute"
