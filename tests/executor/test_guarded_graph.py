@@ -128,6 +128,12 @@ def test_sim_node_wrench_reads_zero_at_home_and_a_press_on_the_table(sim_alone, 
     node.create_subscription(JointState, "/joint_states", joints.append, 10)
     trajectory_pub = node.create_publisher(JointTrajectory, TRAJECTORY_TOPIC, 10)
     assert node_parameters(node, "sim_node", ["wrench_rate_hz"]) == {"wrench_rate_hz": 125.0}
+    # Pressing into the table on purpose: the UR stand-in's protective stop would hold the arm there.
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    answer = wait_for_future(node, AsyncParameterClient(node, "sim_node").set_parameters(
+        [Parameter("protective_stop_force_n", value=0.0)]))
+    assert all(r.successful for r in answer.results), [r.reason for r in answer.results]
     info = node.get_publishers_info_by_topic(WRENCH_TOPIC)
     # (Discovery carries reliability and durability, not the history depth.)
     assert len(info) == 1 and info[0].qos_profile.reliability == ReliabilityPolicy.RELIABLE

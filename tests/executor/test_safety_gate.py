@@ -148,7 +148,8 @@ def assert_nothing_sent_until_rearm(cell: Cell, reason: str, then_succeeds: bool
     status, result, _ = cell.run()
     assert status == GoalStatus.STATUS_ABORTED and "needs an operator" in result.message, result.message
     assert reason in result.message, result.message
-    assert len(cell.sent) == sent and np.abs(cell.position() - before).max() < 1e-3
+    # Nothing sent; the arm may still settle by a few mrad after a stop is released.
+    assert len(cell.sent) == sent and np.abs(cell.position() - before).max() < 5e-3
     assert spin_until(cell.node, cell.needs_operator, 10.0)
     rearmed = cell.call("/vpg/rearm")
     assert rearmed.success, rearmed.message
