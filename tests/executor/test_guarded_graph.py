@@ -177,7 +177,13 @@ def test_sim_node_wrench_reads_zero_at_home_and_a_press_on_the_table(sim_alone, 
 
 @pytest.fixture
 def graph(node_processes, tmp_path):
-    params = ["--ros-args", "--params-file", str(CONFIG / "sim_cell.yaml")]
+    # The UR stand-in's protective stop is off here: these tests are about the executor's own guard.
+    # Whether the stop trips as well depends on how fast the guard's hold reaches sim_node, which on
+    # a loaded 2-core machine is sometimes 3 control cycles (a CI run saw 191 N held and the lift
+    # refused). The stop and the gate after it are tested in test_safety_gate.py.
+    overlay = tmp_path / "no_protective_stop.yaml"
+    overlay.write_text("sim_node:\n  ros__parameters:\n    protective_stop_force_n: 0.0\n")
+    params = ["--ros-args", "--params-file", str(CONFIG / "sim_cell.yaml"), "--params-file", str(overlay)]
     procs = [node_processes.start(node_processes.executable("sim_node"), *params, "-p", "default_num_objects:=1"),
              node_processes.start(node_processes.executable("heightmap_node"), *params),
              node_processes.start(node_processes.executable("executor_node"), *params, "-p", "record:=true",
@@ -223,6 +229,7 @@ def test_a_grasp_whose_finger_lands_on_a_neighbour_stops_on_contact(graph, rclpy
     client = ActionClient(node, ExecutePrimitive, "/vpg/execute")
     assert reset.wait_for_service(timeout_sec=60.0) and client.wait_for_server(timeout_sec=60.0)
     wait_executor_ready(node)
+    assert node_parameters(node, "sim_node", ["protective_stop_force_n"]) == {"protective_stop_force_n": 0.0}
     assert spin_until(node, lambda: node.count_subscribers(PHASE_TOPIC) >= 2, 30.0), "recorder not on the phases"
 
     # A flush grid of 5 cm cubes, 0.5-1 mm apart: no finger fits between two of them.
