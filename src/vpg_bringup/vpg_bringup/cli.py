@@ -20,6 +20,7 @@ COMMANDS: dict[tuple[str, ...], tuple[str, str]] = {
     ("bench", "policy"): ("vpg_policy.bench", "select_action latency and training step time"),
     ("bench", "executor"): ("vpg_executor.bench", "UR5 IK/FK and trajectory planning speed"),
     ("bench", "recording"): ("vpg_executor.recording_bench", "how much of the fast topics executor_node's bag keeps"),
+    ("bench", "decision"): ("vpg_bringup.decision_bench", "select_action latency inside the running sim graph, CPU per node"),
     ("bench", "camera"): ("vpg_sim_bridge.bench", "simulated camera frame rate, at rest and with the arm moving"),
     ("calibrate",): ("vpg_bringup.calibration.cli", "camera pose in the robot frame from a checkerboard on the tool"),
     ("bag", "info"): ("vpg_executor.bag_cli", "topics, message counts and duration of a recorded bag"),

@@ -39,7 +39,7 @@ class RosGripper:
     before a command goes to a robot that may not move."""
 
     def __init__(self, node, config: ExecutorConfig, callback_group, config_now: Callable[[], ExecutorConfig],
-                 check_ready: Callable[[str], None]):
+                 check_ready: Callable[[str], None], state_node=None):
         self.node, self._config_now, self._check_ready = node, config_now, check_ready
         self.interface = config.gripper_interface
         self.joint = config.gripper_joint
@@ -47,8 +47,10 @@ class RosGripper:
         self._lock = threading.Lock()
         self._tracker = WidthTracker(config.gripper_joint, config.gripper_state_topic)
         self._grip: tuple[bool, float] | None = None
-        node.create_subscription(JointState, config.gripper_state_topic, self._state_callback, STATE_QOS,
-                                 callback_group=callback_group)
+        # The state streams on ``state_node`` when given (the backend's helper thread), else on ``node``.
+        states = state_node or node
+        states.create_subscription(JointState, config.gripper_state_topic, self._state_callback, STATE_QOS,
+                                   callback_group=None if state_node else callback_group)
         self.grip_topic = config.grip_detected_topic
         if self.grip_topic:
             try:
@@ -60,8 +62,8 @@ class RosGripper:
                     "the OnRobot driver's)")
                 self.grip_topic = ""
             else:
-                node.create_subscription(GripperState, self.grip_topic, self._grip_callback, GRIP_STATE_QOS,
-                                         callback_group=callback_group)
+                states.create_subscription(GripperState, self.grip_topic, self._grip_callback, GRIP_STATE_QOS,
+                                           callback_group=None if state_node else callback_group)
         self._publisher = self._client = self._goal_type = None
         if self.interface == PARALLEL_GRIPPER_ACTION:
             try:

@@ -27,13 +27,12 @@ from typing import Callable
 import numpy as np
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import WrenchStamped
-import rclpy
 from rclpy.action import ActionClient
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from trajectory_msgs.msg import JointTrajectoryPoint
+from vpg_perception.ros_helper_node import HelperNode
 
 from .config import ExecutorConfig
 from .force_guard import ForceGuard, is_free
@@ -131,41 +130,33 @@ class RosTopicBackend:
         # Every trajectory sent, whichever interface carries it (an action goal is not on any
         # topic), so that a bag and a test see what the arm was told.
         self.sent_pub = node.create_publisher(JointTrajectoryMsg, SENT_TRAJECTORY_TOPIC, 10)
-        node.create_subscription(JointState, JOINT_STATES_TOPIC, self.joint_states_callback, 50,
-                                 callback_group=callback_group)
+        # The fast streams (joints, gripper, wrench, robot status, /clock) go to a hidden helper node
+        # (leading underscore: `ros2 node list` shows the node it serves) on a thread of its own:
+        # the node's MultiThreadedExecutor keeps the actions, services and the heightmap.
+        self._streams = HelperNode(f"_{node.get_name()}_streams", node.context)
+        self._stream_node = self._streams.node
+        self._stream_node.create_subscription(JointState, JOINT_STATES_TOPIC, self.joint_states_callback, 50)
         # The gripper's topics or action, as gripper_interface says (config: gripper_*).
-        self.gripper = RosGripper(node, config, callback_group, lambda: self.config, self.check_ready)
+        self.gripper = RosGripper(node, config, callback_group, lambda: self.config, self.check_ready,
+                                  state_node=self._stream_node)
         self._wrench: np.ndarray | None = None
         # Joints measured while the latest wrench read free of contact: where a contact stop goes.
         self._free_q: np.ndarray | None = None
         # WrenchSamples, numbered in arrival order (one thread runs the callback).
         self._wrench_samples: collections.deque = collections.deque(maxlen=WRENCH_BUFFER)
         self._wrench_count = 0
-        # Hidden (leading underscore): `ros2 node list` shows the node it serves, not this helper.
-        self._wrench_node = rclpy.create_node(f"_{node.get_name()}_wrench", context=node.context,
-                                              start_parameter_services=False)
-        self._wrench_node.create_subscription(WrenchStamped, WRENCH_TOPIC, self.wrench_callback, WRENCH_QOS)
+        self._stream_node.create_subscription(WrenchStamped, WRENCH_TOPIC, self.wrench_callback, WRENCH_QOS)
         # The safety gate's status topics share that thread: a stop is seen within one callback.
         self.robot = None
         if config.require_robot_ready:
             from .ros_robot_status import RobotStatusMonitor
-            self.robot = RobotStatusMonitor(self._wrench_node)
-        self._wrench_executor = SingleThreadedExecutor(context=node.context)
-        self._wrench_executor.add_node(self._wrench_node)
-        self._wrench_thread = threading.Thread(target=self._spin_wrench, name="wrench", daemon=True)
-        self._wrench_thread.start()
-
-    def _spin_wrench(self) -> None:
-        try:
-            self._wrench_executor.spin()
-        except (ExternalShutdownException, KeyboardInterrupt):
-            pass
+            self.robot = RobotStatusMonitor(self._stream_node)
+        self._streams.carry_clock_of(node)
+        self._streams.start()
 
     def close(self) -> None:
-        """Stop the wrench thread and destroy its node (before the ROS context shuts down)."""
-        self._wrench_executor.shutdown(timeout_sec=1.0)
-        self._wrench_thread.join(timeout=1.0)
-        self._wrench_node.destroy_node()
+        """Stop the streams thread and destroy its node (before the ROS context shuts down)."""
+        self._streams.close(timeout_s=1.0)
 
     def now_s(self) -> float:
         return self.node.get_clock().now().nanoseconds * 1e-9

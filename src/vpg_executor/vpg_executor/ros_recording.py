@@ -13,10 +13,9 @@ from __future__ import annotations
 
 import threading
 
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
+from vpg_perception.ros_helper_node import HelperNode
 
 from .recorder import McapRecorder, qos_profiles_yaml
 
@@ -47,12 +46,8 @@ class TopicRecorder:
             recorder.add_topic(EXECUTED_ACTION_TOPIC, "vpg_interfaces/msg/Action", qos_profiles_yaml())
         self.record_actions = EXECUTED_ACTION_TOPIC in topics
         # Hidden (leading underscore): `ros2 node list` shows the node it serves, not this helper.
-        self.node = rclpy.create_node(f"_{owner.get_name()}_recorder", context=owner.context,
-                                      start_parameter_services=False)
-        self._executor = SingleThreadedExecutor(context=owner.context)
-        self._executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, name="recorder", daemon=True)
-        self._thread.start()
+        self._helper = HelperNode(f"_{owner.get_name()}_recorder", owner.context).start()
+        self.node = self._helper.node
         self._stop = threading.Event()
         self.discover()
         self._discovery = threading.Thread(target=self._discover_until_stopped, name="recorder-discovery", daemon=True)
@@ -67,20 +62,12 @@ class TopicRecorder:
                     self.node.get_logger().error(f"topic discovery stopped: {error}")
                 return
 
-    def _spin(self) -> None:
-        try:
-            self._executor.spin()
-        except (ExternalShutdownException, KeyboardInterrupt):
-            pass
-
     def close(self):
         """Stop recording and close the bag (before the ROS context shuts down); the bag's
         RecorderStats."""
         self._stop.set()
         self._discovery.join(timeout=2.0)
-        self._executor.shutdown(timeout_sec=1.0)
-        self._thread.join(timeout=1.0)
-        self.node.destroy_node()
+        self._helper.close(timeout_s=1.0)
         return self.recorder.close()
 
     def discover(self) -> None:

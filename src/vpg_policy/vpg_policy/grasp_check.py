@@ -12,6 +12,7 @@ import dataclasses
 import math
 from typing import Optional
 
+import cv2
 import numpy as np
 
 __all__ = ["JawGeometry", "jaw_patch", "count_regions", "count_colours", "grasp_may_take_two",
@@ -75,7 +76,7 @@ def jaw_patch(height_hm: np.ndarray, row: int, col: int, angle_rad: float, resol
     direction (cos a, sin a) from -opening/2 to +opening/2, one column per step across the pad
     width; cells off the heightmap read 0."""
     rows, cols, inside = _jaw_cells(height_hm.shape, row, col, angle_rad, resolution_m, jaw)
-    return np.where(inside, np.nan_to_num(height_hm)[rows, cols], 0.0)
+    return np.where(inside, np.nan_to_num(height_hm[rows, cols]), 0.0)
 
 
 def count_colours(rgb: np.ndarray, tolerance: float, min_cells: int) -> int:
@@ -105,23 +106,21 @@ def count_regions(cells: np.ndarray, heights: Optional[np.ndarray] = None, max_s
     shape, m), neighbours join only when their heights differ by less than ``max_step_m``."""
     if not cells.any():
         return 0
-    big = cells.size
-    labels = np.where(cells, np.arange(big).reshape(cells.shape), big)
-    # For each of the four neighbours (up, down, left, right): whether it is joined to the cell.
-    padded_cells = np.pad(cells, 1)
-    shifts = ((slice(None, -2), slice(1, -1)), (slice(2, None), slice(1, -1)),
-              (slice(1, -1), slice(None, -2)), (slice(1, -1), slice(2, None)))
-    joined = [padded_cells[s] & cells for s in shifts]
+    down = cells[:-1, :] & cells[1:, :]
+    right = cells[:, :-1] & cells[:, 1:]
     if heights is not None and math.isfinite(max_step_m):
-        padded_heights = np.pad(heights, 1)
-        joined = [j & (np.abs(padded_heights[s] - heights) < max_step_m) for j, s in zip(joined, shifts)]
-    while True:
-        padded = np.pad(labels, 1, constant_values=big)
-        neighbours = np.minimum.reduce([np.where(j, padded[s], big) for j, s in zip(joined, shifts)])
-        updated = np.where(cells, np.minimum(labels, neighbours), big)
-        if np.array_equal(updated, labels):
-            return int(np.unique(labels[cells]).size)
-        labels = updated
+        down &= np.abs(heights[1:, :] - heights[:-1, :]) < max_step_m
+        right &= np.abs(heights[:, 1:] - heights[:, :-1]) < max_step_m
+    # The cells on the even pixels of a lattice twice as fine and each join on the pixel between
+    # its two cells: OpenCV's 4-connected labelling of that lattice is the region count, in one C
+    # pass (a decision checks dozens of grasps; label propagation in NumPy took a pass per cell).
+    rows, cols = cells.shape
+    lattice = np.zeros((2 * rows - 1, 2 * cols - 1), np.uint8)
+    lattice[::2, ::2] = cells
+    lattice[1::2, ::2] = down
+    lattice[::2, 1::2] = right
+    labels, _ = cv2.connectedComponents(lattice, connectivity=4)
+    return int(labels) - 1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -140,7 +139,7 @@ def _sweep(height_hm: np.ndarray, row: int, col: int, angle_rad: float, resoluti
            jaw: JawGeometry) -> _Sweep:
     outer = dataclasses.replace(jaw, opening_m=jaw.opening_m + 2.0 * jaw.finger_m)
     rows, cols, inside = _jaw_cells(height_hm.shape, row, col, angle_rad, resolution_m, outer)
-    heights = np.where(inside, np.nan_to_num(height_hm)[rows, cols], 0.0)
+    heights = np.where(inside, np.nan_to_num(height_hm[rows, cols]), 0.0)
     reach = max(1, int(round(jaw.finger_m / resolution_m)))
     return _Sweep(rows[reach:-reach], cols[reach:-reach], heights[reach:-reach],
                   np.concatenate((heights[:reach], heights[-reach:])))

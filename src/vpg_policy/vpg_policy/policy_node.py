@@ -21,6 +21,7 @@ from std_srvs.srv import Trigger
 from vpg_interfaces.msg import Heightmap, Transition as TransitionMsg
 from vpg_interfaces.srv import SelectAction
 from vpg_perception.cell_config import ROBOT_FRAME, builtin_cell_parameters
+from vpg_perception.ros_helper_node import HelperNode
 from vpg_perception.ros_conversions import msg_to_heightmap, numpy_to_image, stamp_to_ns
 from vpg_perception.task import Primitive
 
@@ -87,6 +88,11 @@ class PolicyNode(Node):
                              Primitive.GRASP: self.create_publisher(Image, "/vpg/q_maps/grasp", 1)}
         self.trainer_thread = threading.Thread(target=self.training_loop, daemon=True)
         self.trainer_thread.start()
+        # /clock (100 Hz under use_sim_time) on a single-threaded helper, not on this node's
+        # MultiThreadedExecutor, where it cost a decision CPU time (vpg_perception.ros_helper_node).
+        self.clock_helper = HelperNode(f"_{self.get_name()}_clock", self.context)
+        self.clock_helper.carry_clock_of(self)
+        self.clock_helper.start()
 
     def heightmap_callback(self, msg):
         try:
@@ -182,6 +188,7 @@ class PolicyNode(Node):
     def destroy_node(self):
         self.stop.set()
         self.trainer_thread.join(timeout=5.0)
+        self.clock_helper.close()
         if self.params["training"] and self.params["checkpoint_dir"] and self.core.iteration > 0:
             try:
                 self.core.save()

@@ -15,13 +15,12 @@ import dataclasses
 import threading
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Duration
 from control_msgs.action import FollowJointTrajectory
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from trajectory_msgs.msg import JointTrajectoryPoint
+from vpg_perception.ros_helper_node import HelperNode
 
 from vpg_sim_bridge import follow_joint_trajectory as fjt
 from vpg_sim_bridge import ros_messages as conv
@@ -71,31 +70,22 @@ class FollowJointTrajectoryServer:
         self._monitor: fjt.GoalMonitor | None = None
         self._time_s = 0.0
         self._next_feedback_s = 0.0
-        self.node = rclpy.create_node(CONTROLLER_NODE, context=context, start_parameter_services=False)
+        # Threads for a waiting execute callback each (a running goal and its preemptor) and the
+        # goal and cancel callbacks besides.
+        self._helper = HelperNode(CONTROLLER_NODE, context, threads=4)
+        self.node = self._helper.node
         group = ReentrantCallbackGroup()
         self._server = ActionServer(self.node, FollowJointTrajectory, ACTION_NAME, self._execute,
                                     goal_callback=self._goal_callback, cancel_callback=self._cancel_callback,
                                     callback_group=group)
-        # Threads for a waiting execute callback each (a running goal and its preemptor) and the
-        # goal and cancel callbacks besides.
-        self._executor = MultiThreadedExecutor(num_threads=4, context=context)
-        self._executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, name="follow_joint_trajectory", daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        try:
-            self._executor.spin()
-        except (ExternalShutdownException, KeyboardInterrupt):
-            pass
+        self._helper.start()
 
     def close(self) -> None:
         """End waiting goals (aborted), stop the threads, destroy the node (before the context goes)."""
         self._stopping.set()
-        self._executor.shutdown(timeout_sec=2.0)
-        self._thread.join(timeout=2.0)
+        self._helper.executor.shutdown(timeout_sec=2.0)
         self._server.destroy()
-        self.node.destroy_node()
+        self._helper.close()
 
     # --- executor threads --------------------------------------------------------------------
     def _goal_callback(self, goal) -> GoalResponse:

@@ -12,13 +12,12 @@ from __future__ import annotations
 
 import threading
 
-import rclpy
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from vpg_perception.ros_helper_node import HelperNode
 
 from vpg_sim_bridge import gripper_standin as rules
 from vpg_sim_bridge import ros_messages as conv
@@ -45,8 +44,7 @@ class GripperDriverStandIn:
         self.interface = rules.check_interface(node.declare_parameter("gripper_interface", rules.FINGER_WIDTH_TOPIC).value)
         self._stall_timeout_s = float(node.declare_parameter("gripper_stall_timeout_s", rules.STALL_TIMEOUT_S).value)
         self._stopping = threading.Event()
-        self._finger_pub = self._joint_pub = self._state_pub = self._server = self._executor = None
-        self._action_node = None
+        self._finger_pub = self._joint_pub = self._state_pub = self._server = self._action_helper = None
         # Main thread only.
         self._active: _Goal | None = None
         self._last: tuple[float, float] | None = None
@@ -67,30 +65,21 @@ class GripperDriverStandIn:
         else:
             self._state_type = GripperState
             self._state_pub = node.create_publisher(GripperState, rules.STATE_TOPIC, STATE_QOS)
-        self._action_node = rclpy.create_node(rules.ACTION_CONTROLLER_NODE, context=node.context,
-                                              start_parameter_services=False)
-        self._server = ActionServer(self._action_node, ParallelGripperCommand, rules.ACTION_NAME, self._execute,
+        # Threads for a waiting execute callback (a running goal and its preemptor) and the goal and
+        # cancel callbacks besides.
+        self._action_helper = HelperNode(rules.ACTION_CONTROLLER_NODE, node.context, threads=3)
+        self._server = ActionServer(self._action_helper.node, ParallelGripperCommand, rules.ACTION_NAME, self._execute,
                                     goal_callback=self._goal_callback, cancel_callback=self._cancel_callback,
                                     callback_group=ReentrantCallbackGroup())
-        self._executor = MultiThreadedExecutor(num_threads=3, context=node.context)
-        self._executor.add_node(self._action_node)
-        self._thread = threading.Thread(target=self._spin, name="gripper_controller", daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        try:
-            self._executor.spin()
-        except (ExternalShutdownException, KeyboardInterrupt):
-            pass
+        self._action_helper.start()
 
     def close(self) -> None:
         """End waiting goals, stop the threads, destroy the node (before the context goes)."""
         self._stopping.set()
-        if self._executor is not None:
-            self._executor.shutdown(timeout_sec=2.0)
-            self._thread.join(timeout=2.0)
+        if self._action_helper is not None:
+            self._action_helper.executor.shutdown(timeout_sec=2.0)
             self._server.destroy()
-            self._action_node.destroy_node()
+            self._action_helper.close()
 
     # --- sim_node's executor: the topic command ------------------------------------------------
     def _topic_command(self, msg: Float64MultiArray) -> None:

@@ -12,6 +12,7 @@ import json
 import os
 import pathlib
 import random
+import re
 import shutil
 import signal
 import sys
@@ -87,6 +88,17 @@ def write_override_file(node: str, values: dict[str, object], folder: pathlib.Pa
     return path
 
 
+def rename_arguments(node: NodeSpec) -> list[str]:
+    """The remap that gives the node its graph name. Our executables name their node after
+    themselves, so the rule is aimed at that node (`-r sim_node:__node:=...`): a bare `__node:=`
+    renames every node of the process, its hidden helper nodes too. A command with arguments (a
+    script run by an interpreter) names its node in a way only it knows: the bare rule then."""
+    own = node.executable.rsplit("/", 1)[-1]
+    if node.args or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", own):
+        return ["-r", f"__node:={node.name}"]
+    return [] if own == node.name else ["-r", f"{own}:__node:={node.name}"]
+
+
 def child_specs(graph: GraphSpec, args: argparse.Namespace, config_dir: pathlib.Path,
                 override_dir: pathlib.Path) -> list[ChildSpec]:
     overrides = parse_overrides(args.param)
@@ -118,7 +130,7 @@ def child_specs(graph: GraphSpec, args: argparse.Namespace, config_dir: pathlib.
 
     specs = []
     for node in selected:
-        argv = [find_executable(node), *node.args, "--ros-args", "-r", f"__node:={node.name}"]
+        argv = [find_executable(node), *node.args, "--ros-args"] + rename_arguments(node)
         for params in node.params:
             argv += ["--params-file", str(params)]
         if overrides.get(node.name):

@@ -1,0 +1,249 @@
+"""`vpg bench decision`: how long one cell's `/vpg/select_action` takes inside the running sim graph,
+measured from another process, and where the graph's CPU goes meanwhile.
+
+It starts `vpg launch sim` (sim_node, heightmap_node, policy_node, executor_node; the shipped
+default policy) on a private ROS domain, waits for the first heightmap to reach the policy, then
+calls `/vpg/select_action` ``--calls`` times, ``--gap-s`` apart, greedy, as a supervisor would with
+the arm at home. Per call it keeps the round trip and the ``inference_ms`` the server reports; per
+node process the CPU it used over the timed stretch (from /proc). ``-p NODE:NAME=VALUE`` is handed
+to `vpg launch`, so a setting can be measured on and off back to back. ``--moving`` turns the
+executor's autonomous loop on, so the calls compete with an arm that is working.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import signal
+import statistics
+import subprocess
+import sys
+import time
+
+TARGET_P50_MS = 150.0
+TARGET_P95_MS = 300.0
+CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
+
+
+def percentile(values: list[float], q: float) -> float:
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, int(round(q * (len(ordered) - 1))))]
+
+
+def summary(values: list[float]) -> dict:
+    return {"n": len(values), "p50_ms": round(statistics.median(values), 1), "p95_ms": round(percentile(values, 0.95), 1),
+            "min_ms": round(min(values), 1), "max_ms": round(max(values), 1)}
+
+
+def descendants(root: int) -> dict[int, str]:
+    """pid -> command name of every process below ``root`` (the launcher's nodes)."""
+    parents: dict[int, int] = {}
+    names: dict[int, str] = {}
+    for entry in pathlib.Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:
+            continue
+        name = stat[stat.index("(") + 1:stat.rindex(")")]
+        parents[int(entry.name)] = int(stat[stat.rindex(")") + 2:].split()[1])
+        names[int(entry.name)] = name
+    found, frontier = {}, [root]
+    while frontier:
+        parent = frontier.pop()
+        for pid, ppid in parents.items():
+            if ppid == parent and pid not in found:
+                found[pid] = names[pid]
+                frontier.append(pid)
+    return found
+
+
+def cpu_seconds(pid: int) -> float | None:
+    try:
+        fields = pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS   # utime + stime
+
+
+def node_name(pid: int, command: str) -> str:
+    try:
+        argv = pathlib.Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+    except OSError:
+        return command
+    for part in argv[:3]:
+        base = os.path.basename(part.decode(errors="replace"))
+        if base.endswith("_node") or base.startswith("vpg_"):
+            return base
+    return command
+
+
+def start_graph(domain: int, overrides: list[str], nodes: str = "") -> subprocess.Popen:
+    vpg = pathlib.Path(sys.executable).parent / "vpg"
+    command = [str(vpg), "launch", "sim", "--domain-id", str(domain)] + (["--nodes", nodes] if nodes else [])
+    for item in overrides:
+        command += ["-p", item]
+    return subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+
+
+def stop_graph(launcher: subprocess.Popen) -> None:
+    if launcher.poll() is None:
+        os.killpg(launcher.pid, signal.SIGINT)
+        try:
+            launcher.wait(timeout=30.0)
+        except subprocess.TimeoutExpired:
+            os.killpg(launcher.pid, signal.SIGKILL)
+            launcher.wait()
+
+
+def timed_calls(node, client, calls: int, gap_s: float, label: str, progress, before_call=None) -> dict:
+    """``calls`` greedy select_action round trips, ``gap_s`` apart, after one untimed answered call."""
+    import rclpy
+    from vpg_interfaces.srv import SelectAction
+
+    def call():
+        if before_call:
+            before_call()
+        sent = time.perf_counter()
+        future = client.call_async(SelectAction.Request(explore=False, allowed_primitives=[0, 1]))
+        rclpy.spin_until_future_complete(node, future, timeout_sec=60.0)
+        return (time.perf_counter() - sent) * 1000.0, future.result()
+
+    deadline = time.monotonic() + 120.0
+    while True:  # warm-up: the first answer proves the policy holds a heightmap
+        _, answer = call()
+        if answer is not None and answer.success:
+            break
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"{label}: select_action never succeeded: {answer}")
+    round_trips, inference, failed = [], [], 0
+    for index in range(calls):
+        elapsed_ms, answer = call()
+        if answer is None or not answer.success:
+            failed += 1
+        else:
+            round_trips.append(elapsed_ms)
+            inference.append(answer.inference_ms)
+        if progress and (index + 1) % 10 == 0:
+            print(f"  {label}: {index + 1} / {calls} calls, last {elapsed_ms:.0f} ms", file=progress)
+        pause_until = time.monotonic() + gap_s
+        while time.monotonic() < pause_until:
+            rclpy.spin_once(node, timeout_sec=max(0.0, pause_until - time.monotonic()))
+    if not round_trips:
+        raise RuntimeError(f"{label}: none of the {calls} select_action calls succeeded")
+    return {"failed": failed, "round_trip": summary(round_trips), "server_inference": summary(inference)}
+
+
+def run(calls: int, gap_s: float, overrides: list[str], moving: bool, startup_s: float, baseline: bool,
+        progress) -> dict:
+    domain = 150 + os.getpid() % 60
+    os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    import rclpy
+    from vpg_interfaces.msg import Heightmap
+    from vpg_interfaces.srv import SelectAction
+
+    rclpy.init()
+    node = rclpy.create_node("decision_bench")
+    latest = {"msg": None, "count": 0}   # the newest heightmap only: they are 350 kB each
+
+    def on_heightmap(msg) -> None:
+        latest["msg"], latest["count"] = msg, latest["count"] + 1
+
+    node.create_subscription(Heightmap, "/vpg/heightmap", on_heightmap, 2)
+    client = node.create_client(SelectAction, "/vpg/select_action")
+    launcher = start_graph(domain, overrides + (["executor_node:autonomous=true"] if moving else []))
+    result: dict = {"calls": calls, "gap_s": gap_s, "moving": moving, "overrides": overrides}
+    try:
+        deadline = time.monotonic() + startup_s
+        while not (client.service_is_ready() and latest["msg"] is not None):
+            if time.monotonic() > deadline or launcher.poll() is not None:
+                raise RuntimeError(f"the sim graph did not serve /vpg/select_action with a heightmap within "
+                                   f"{startup_s:.0f} s (launcher exit {launcher.poll()})")
+            rclpy.spin_once(node, timeout_sec=0.1)
+        pids = descendants(launcher.pid)
+        names = {pid: node_name(pid, cmd) for pid, cmd in pids.items()}
+        cpu_before = {pid: cpu_seconds(pid) for pid in pids}
+        count_before, started = latest["count"], time.monotonic()
+        result["graph"] = timed_calls(node, client, calls, gap_s, "graph", progress)
+        window_s = time.monotonic() - started
+        cpu = {}
+        for pid, before in cpu_before.items():
+            after = cpu_seconds(pid)
+            if before is not None and after is not None and after - before > 0.01 * window_s:
+                cpu[names[pid]] = round(100.0 * (after - before) / window_s, 1)
+        result["graph"]["heightmaps_per_s"] = round((latest["count"] - count_before) / window_s, 2)
+        result["graph"]["cpu_percent_per_process"] = dict(sorted(cpu.items(), key=lambda kv: -kv[1]))
+        result["load_avg_1min"] = round(os.getloadavg()[0], 2)
+        captured = latest["msg"]
+    finally:
+        stop_graph(launcher)
+    if baseline:
+        # The baseline, same run: policy_node alone (same parameter files), answering on the last
+        # heightmap the graph made, republished before every call; nothing else runs.
+        publisher = node.create_publisher(Heightmap, "/vpg/heightmap", 2)
+        alone = start_graph(domain, [o for o in overrides if o.startswith("policy_node:")], nodes="policy_node")
+        try:
+            deadline = time.monotonic() + startup_s
+            while not (client.service_is_ready() and publisher.get_subscription_count()):
+                if time.monotonic() > deadline or alone.poll() is not None:
+                    raise RuntimeError("policy_node alone did not serve /vpg/select_action")
+                rclpy.spin_once(node, timeout_sec=0.1)
+            result["alone"] = timed_calls(node, client, calls, gap_s, "policy_node alone", progress,
+                                          before_call=lambda: publisher.publish(captured))
+        finally:
+            stop_graph(alone)
+        result["ratio_p50"] = round(result["graph"]["round_trip"]["p50_ms"] / result["alone"]["round_trip"]["p50_ms"], 2)
+        result["ratio_p95"] = round(result["graph"]["round_trip"]["p95_ms"] / result["alone"]["round_trip"]["p95_ms"], 2)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    result["targets"] = {"p50_ms": TARGET_P50_MS, "p95_ms": TARGET_P95_MS}
+    return result
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="vpg bench decision", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter,
+                                     epilog="example: vpg bench decision --calls 60 -p sim_node:camera_rate_hz=2")
+    parser.add_argument("--calls", type=int, default=60, help="timed select_action calls per phase (default 60)")
+    parser.add_argument("--gap-s", type=float, default=0.5, help="pause between calls, s (default 0.5)")
+    parser.add_argument("-p", "--param", action="append", default=[], metavar="NODE:NAME=VALUE",
+                        help="a node parameter for `vpg launch sim` (repeatable)")
+    parser.add_argument("--moving", action="store_true", help="run the executor's autonomous loop meanwhile")
+    parser.add_argument("--no-baseline", action="store_true",
+                        help="skip the baseline (policy_node alone on the graph's last heightmap)")
+    parser.add_argument("--startup-s", type=float, default=180.0, help="how long the graph may take to serve (s)")
+    parser.add_argument("--json", action="store_true", help="print the figures as JSON")
+    args = parser.parse_args(argv)
+    if args.calls < 1 or args.gap_s < 0:
+        parser.error("--calls must be >= 1 and --gap-s >= 0")
+    try:
+        result = run(args.calls, args.gap_s, args.param, args.moving, args.startup_s, not args.no_baseline,
+                     sys.stderr)
+    except RuntimeError as error:
+        print(f"vpg bench decision: {error}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    graph = result["graph"]
+    print(f"select_action from another process, {args.calls} calls a phase, "
+          f"{'arm working' if result['moving'] else 'arm at home'}, load avg {result['load_avg_1min']:.1f}")
+    for label, phase in (("in the sim graph", graph), ("policy_node alone", result.get("alone"))):
+        if phase is None:
+            continue
+        rt, inf = phase["round_trip"], phase["server_inference"]
+        print(f"  {label:18s} round trip p50 {rt['p50_ms']:6.1f} ms  p95 {rt['p95_ms']:6.1f} ms "
+              f"(min {rt['min_ms']:.1f}, max {rt['max_ms']:.1f}, {phase['failed']} failed); "
+              f"inference p50 {inf['p50_ms']:.1f} ms")
+    if "ratio_p50" in result:
+        print(f"  graph / alone: p50 {result['ratio_p50']:.2f}x, p95 {result['ratio_p95']:.2f}x")
+    print(f"  targets in the graph: p50 <= {TARGET_P50_MS:g} ms, p95 <= {TARGET_P95_MS:g} ms")
+    print(f"  heightmaps reaching this process: {graph['heightmaps_per_s']:.1f} per s")
+    print("  CPU in the graph: " + ", ".join(f"{k} {v:.0f}%" for k, v in graph["cpu_percent_per_process"].items()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
