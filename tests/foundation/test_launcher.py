@@ -190,3 +190,16 @@ def test_shipped_graphs_resolve(tmp_path):
                              capture_output=True, text=True, timeout=60)
         assert out.returncode == 0, out.stderr
         assert "executor_node:" in out.stdout and "record: true" in out.stdout and "record_name: x" in out.stdout
+
+
+def test_a_rename_is_aimed_at_the_executables_own_node():
+    from vpg_bringup.graph.graph_file import NodeSpec
+    from vpg_bringup.graph.launcher import rename_arguments
+
+    # The graph's usual case: the node already has its executable's name, and its helpers keep theirs.
+    assert rename_arguments(NodeSpec("sim_node", "vpg_sim_bridge", "sim_node")) == []
+    assert rename_arguments(NodeSpec("policy_b", "vpg_policy", "policy_node")) == \
+        ["-r", "policy_node:__node:=policy_b"]
+    # A script run by an interpreter: only the bare rule can name its node.
+    assert rename_arguments(NodeSpec("echo_a", "test", "/usr/bin/python3", args=("echo.py",))) == \
+        ["-r", "__node:=echo_a"]
