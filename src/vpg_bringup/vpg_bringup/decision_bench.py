@@ -69,14 +69,21 @@ def cpu_seconds(pid: int) -> float | None:
 
 
 def node_name(pid: int, command: str) -> str:
+    """The node an executable runs; a child process of a node (sim_node's renderer) is named
+    after that node."""
     try:
         argv = pathlib.Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
-    except OSError:
+        parent = int(pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
+    except (OSError, ValueError, IndexError):
         return command
     for part in argv[:3]:
         base = os.path.basename(part.decode(errors="replace"))
         if base.endswith("_node") or base.startswith("vpg_"):
             return base
+    if parent != pid and parent > 1:
+        owner = node_name(parent, "")
+        if owner.endswith("_node"):
+            return f"{owner} (child process)"
     return command
 
 
