@@ -208,6 +208,14 @@ def test_bag_info_cli(tmp_path, capsys):
     assert info["duration_s"] == pytest.approx(0.4)
     assert bag_cli.main([str(path)]) == 0
     assert "/vpg/transitions" in capsys.readouterr().out
+    # --bandwidth: each topic's serialized bytes, over the bag's duration.
+    assert bag_cli.main([str(path), "--json", "--bandwidth"]) == 0
+    rates = {t["topic"]: t for t in json.loads(capsys.readouterr().out)["topics"]}
+    joint_bytes = sum(len(m.data) for m in read_messages(path) if m.topic == "/joint_states")
+    assert rates["/joint_states"]["bytes"] == joint_bytes > 0
+    assert rates["/joint_states"]["bytes_per_s"] == pytest.approx(joint_bytes / 0.4)
+    assert bag_cli.main([str(path), "--bandwidth"]) == 0
+    assert "MB/s" in capsys.readouterr().out
     assert bag_cli.main([str(tmp_path / "missing.mcap")]) == 2
     noise = tmp_path / "noise.mcap"
     noise.write_bytes(bytes(range(256)) * 100)

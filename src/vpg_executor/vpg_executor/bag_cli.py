@@ -1,4 +1,5 @@
-"""``vpg bag info FILE [--json]``: topics, types, message counts and duration of a recorded bag.
+"""``vpg bag info FILE [--bandwidth] [--json]``: topics, types, message counts and duration of a
+recorded bag (with ``--bandwidth`` also each topic's bytes per second).
 
 A cleanly closed bag is summarised from its Statistics record; a bag without footer (recorder
 killed) is scanned up to its last complete chunk and reported as truncated (``vpg bag repair``
@@ -67,6 +68,20 @@ def bag_info(path: str | pathlib.Path) -> dict:
     }
 
 
+def add_bandwidth(info: dict) -> dict:
+    """``info`` (from ``bag_info``) with ``bytes`` and ``bytes_per_s`` (serialized message data
+    over the bag's duration, log time) for each topic: what a topic costs a network link at the
+    rate it was recorded (issue 17: what one cell sends to a learner on another host)."""
+    sizes: dict[str, int] = collections.Counter()
+    for message in read_messages(info["path"]):
+        sizes[message.topic] += len(message.data)
+    duration = info["duration_s"]
+    for topic in info["topics"]:
+        topic["bytes"] = int(sizes[topic["topic"]])
+        topic["bytes_per_s"] = topic["bytes"] / duration if duration > 0 else 0.0
+    return info
+
+
 def format_info(info: dict) -> str:
     lines = [f"bag:       {info['path']}" + ("" if info["complete"] else
                                                 "   (truncated: no footer, read up to the last chunk; "
@@ -74,7 +89,8 @@ def format_info(info: dict) -> str:
              f"messages:  {info['message_count']}", f"duration:  {info['duration_s']:.3f} s", "topics:"]
     width = max([len(t["topic"]) for t in info["topics"]] + [5])
     for topic in info["topics"]:
-        lines.append(f"  {topic['topic']:<{width}}  {topic['count']:>7}  {topic['type']}")
+        rate = f"  {topic['bytes_per_s'] / 1e6:9.3f} MB/s" if "bytes_per_s" in topic else ""
+        lines.append(f"  {topic['topic']:<{width}}  {topic['count']:>7}{rate}  {topic['type']}")
     return "\n".join(lines)
 
 
@@ -243,12 +259,16 @@ def contacts_main(argv: list[str] | None = None) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="vpg bag info", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="vpg bag info", description=__doc__.split("\n\n")[0].replace("\n", " "))
     parser.add_argument("file", help="a .mcap bag (bags/<run>.mcap)")
     parser.add_argument("--json", action="store_true", help="print a machine-readable summary")
+    parser.add_argument("--bandwidth", action="store_true",
+                        help="also each topic's bytes and MB/s over the bag's duration (reads every message)")
     args = parser.parse_args(argv)
     try:
         info = bag_info(args.file)
+        if args.bandwidth:
+            info = add_bandwidth(info)
     except NotMcapError as error:
         print(f"vpg bag info: {error}", file=sys.stderr)
         return 1
