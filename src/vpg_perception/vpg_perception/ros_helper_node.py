@@ -59,8 +59,12 @@ class HelperNode:
         except (ExternalShutdownException, KeyboardInterrupt):
             pass
 
-    def close(self, timeout_s: float = 2.0) -> None:
+    def stop(self, timeout_s: float = 2.0) -> None:
+        """Stop spinning (entities such as an action server can then be destroyed safely)."""
         self.executor.shutdown(timeout_sec=timeout_s)
         if self._thread.is_alive():
             self._thread.join(timeout=timeout_s)
+
+    def close(self, timeout_s: float = 2.0) -> None:
+        self.stop(timeout_s)
         self.node.destroy_node()

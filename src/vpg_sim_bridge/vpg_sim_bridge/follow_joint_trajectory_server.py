@@ -83,7 +83,7 @@ class FollowJointTrajectoryServer:
     def close(self) -> None:
         """End waiting goals (aborted), stop the threads, destroy the node (before the context goes)."""
         self._stopping.set()
-        self._helper.executor.shutdown(timeout_sec=2.0)
+        self._helper.stop()
         self._server.destroy()
         self._helper.close()
 

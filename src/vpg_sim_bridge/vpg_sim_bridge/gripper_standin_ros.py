@@ -77,7 +77,7 @@ class GripperDriverStandIn:
         """End waiting goals, stop the threads, destroy the node (before the context goes)."""
         self._stopping.set()
         if self._action_helper is not None:
-            self._action_helper.executor.shutdown(timeout_sec=2.0)
+            self._action_helper.stop()
             self._server.destroy()
             self._action_helper.close()
 
