@@ -45,8 +45,15 @@ def graph(node_processes, tmp_path):
                                   "-p", f"test_case_roots:=['{tmp_path}']"),
              node_processes.start(node_processes.executable("heightmap_node"), *params),
              node_processes.start(node_processes.executable("executor_node"), *params, "-p", "record:=true",
-                                  "-p", "record_name:=graph_test", "-p", f"record_dir:={tmp_path}")]
+                                  "-p", "record_name:=graph_test", "-p", f"record_dir:={tmp_path}",
+                                  stdout=open(tmp_path / "executor.log", "w"))]
     yield tmp_path / "graph_test.mcap", procs
+
+
+def executor_log(tmp_path) -> str:
+    """The end of executor_node's output, for a failure message (a file, not a pipe nobody reads)."""
+    path = tmp_path / "executor.log"
+    return path.read_text()[-3000:] if path.exists() else "(no executor.log)"
 
 
 def action_at(primitive, x, y, rotation):
@@ -69,7 +76,10 @@ def test_executor_node_in_the_sim_graph(graph, rclpy_node, node_processes, tmp_p
     node.create_subscription(Heightmap, "/vpg/heightmap", heightmaps.append, 2)
     reset = node.create_client(ResetScene, "/sim/reset")
     client = ActionClient(node, ExecutePrimitive, "/vpg/execute")
-    assert reset.wait_for_service(timeout_sec=60.0) and client.wait_for_server(timeout_sec=60.0)
+    assert reset.wait_for_service(timeout_sec=60.0), "no /sim/reset"
+    assert client.wait_for_server(timeout_sec=60.0), \
+        f"no /vpg/execute (executor_node {'exited ' + str(procs[2].poll()) if procs[2].poll() is not None else 'running'}):" \
+        f"\n{executor_log(tmp_path)}"
     wait_executor_ready(node)
     cube = tmp_path / "cube.txt"
     cube.write_text("4.obj 0.35 0.63 0.31 -0.5 0.05 0.026 0 0 0\n")

@@ -11,7 +11,7 @@ from vpg_interfaces.msg import Heightmap, Transition as TransitionMsg  # noqa: E
 from vpg_interfaces.srv import SelectAction  # noqa: E402
 
 from conftest import spin_until  # noqa: E402
-from test_policy_node import heightmap_msg, start_policy  # noqa: E402
+from test_policy_node import heightmap_msg  # noqa: E402
 from vpg_policy.checkpoint import read_checkpoint  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -50,7 +50,15 @@ class Feeder:
         self.sent += 1
 
 
-def learn_until_saved(node, feeder, checkpoint, iteration, timeout_s=120.0) -> tuple[int, int]:
+def start_policy(node_processes, *params, log):
+    """policy_node with ``params``, its output in the file ``log`` (read on failure)."""
+    argv = [node_processes.executable("policy_node"), "--ros-args", "-p", "max_heightmap_age_s:=60.0"]
+    for param in params:
+        argv += ["-p", param]
+    return node_processes.start(*argv, stdout=open(log, "w"))
+
+
+def learn_until_saved(node, feeder, checkpoint, iteration, log, timeout_s=120.0) -> tuple[int, int]:
     """Feed transitions until a checkpoint of at least ``iteration`` is on disk."""
     def reached():
         if saved(checkpoint)[0] >= iteration:
@@ -58,17 +66,19 @@ def learn_until_saved(node, feeder, checkpoint, iteration, timeout_s=120.0) -> t
         feeder.send()
         return False
 
-    assert spin_until(node, reached, timeout_s=timeout_s, step_s=0.5), f"no checkpoint of iteration {iteration}"
+    assert spin_until(node, reached, timeout_s=timeout_s, step_s=0.5), \
+        f"no checkpoint of iteration {iteration} (on disk: {saved(checkpoint)}); policy_node said:\n" \
+        f"{log.read_text()[-3000:]}"
     return saved(checkpoint)
 
 
 def test_a_killed_learner_resumes_from_its_checkpoint_and_replay(node_processes, rclpy_node, tmp_path):
     checkpoint = tmp_path / "latest.pt"
     params = ["weights:=''", "training:=true", f"checkpoint_dir:={tmp_path}", f"save_interval:={SAVE_INTERVAL}"]
-    learner = start_policy(node_processes, *params)
+    learner = start_policy(node_processes, *params, log=tmp_path / "learner.log")
     feeder = Feeder(rclpy_node)
     assert spin_until(rclpy_node, feeder.connected, timeout_s=60.0), "policy_node did not subscribe"
-    iteration, replay = learn_until_saved(rclpy_node, feeder, checkpoint, 2 * SAVE_INTERVAL)
+    iteration, replay = learn_until_saved(rclpy_node, feeder, checkpoint, 2 * SAVE_INTERVAL, log=tmp_path / "learner.log")
     assert iteration % SAVE_INTERVAL == 0 and replay >= iteration > 0
 
     # Killed without warning, between two checkpoints (what it learnt since the last one is lost).
@@ -76,13 +86,17 @@ def test_a_killed_learner_resumes_from_its_checkpoint_and_replay(node_processes,
     learner.send_signal(signal.SIGKILL)
     learner.wait(timeout=30.0)
     assert saved(checkpoint)[0] >= iteration   # what is on disk still reads back whole
+    # DDS forgets a killed participant only when its lease runs out; until then its endpoints
+    # still count, and "connected" below would be about the dead node.
+    assert spin_until(rclpy_node, lambda: not feeder.connected(), timeout_s=90.0), "the killed node is still matched"
 
-    resumed = start_policy(node_processes, *params, "resume:=true")
+    resumed = start_policy(node_processes, *params, "resume:=true", log=tmp_path / "resumed.log")
     client = rclpy_node.create_client(SelectAction, "/vpg/select_action")
     assert client.wait_for_service(timeout_sec=60.0)
     assert spin_until(rclpy_node, feeder.connected, timeout_s=60.0)
     on_disk = saved(checkpoint)
-    after_iteration, after_replay = learn_until_saved(rclpy_node, feeder, checkpoint, on_disk[0] + SAVE_INTERVAL)
+    after_iteration, after_replay = learn_until_saved(rclpy_node, feeder, checkpoint, on_disk[0] + SAVE_INTERVAL,
+                                                      log=tmp_path / "resumed.log")
     # The count goes on from the checkpoint, not from 0, and the replay kept what it held (each
     # iteration adds its sample).
     assert after_iteration % SAVE_INTERVAL == 0 and after_iteration > on_disk[0], (on_disk, after_iteration)
