@@ -131,7 +131,7 @@ def test_executor_node_in_the_sim_graph(graph, rclpy_node, node_processes, tmp_p
     for proc in procs:
         assert proc.poll() is None, f"a node died: {proc.stdout.read() if proc.stdout else ''}"
     node_processes.stop_all()
-    assert procs[2].returncode == 0, procs[2].stdout.read()
+    assert procs[2].returncode == 0, executor_log(tmp_path)
     assert bag_path.is_file()
     check_bag(bag_path, expected_transitions=len(transitions), expected_actions=3)
 
@@ -360,7 +360,7 @@ def test_sigint_in_the_middle_of_a_goal_stops_the_arm_and_exits_cleanly_within_t
         code = executor.wait(timeout=grace_s)
     except Exception:
         pytest.fail(f"executor_node still running {grace_s} s after SIGINT in the middle of a goal")
-    output = executor.stdout.read()
+    output = (tmp_path / "executor.log").read_text()
     assert code == 0, output
     assert "Traceback" not in output and "never retrieved" not in output, output
     assert is_complete(bag_path), "the bag was not closed"
