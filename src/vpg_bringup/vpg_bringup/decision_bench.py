@@ -15,9 +15,7 @@ import argparse
 import json
 import os
 import pathlib
-import signal
 import statistics
-import subprocess
 import sys
 import time
 
@@ -87,24 +85,6 @@ def node_name(pid: int, command: str) -> str:
     return command
 
 
-def start_graph(domain: int, overrides: list[str], nodes: str = "") -> subprocess.Popen:
-    vpg = pathlib.Path(sys.executable).parent / "vpg"
-    command = [str(vpg), "launch", "sim", "--domain-id", str(domain)] + (["--nodes", nodes] if nodes else [])
-    for item in overrides:
-        command += ["-p", item]
-    return subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-
-
-def stop_graph(launcher: subprocess.Popen) -> None:
-    if launcher.poll() is None:
-        os.killpg(launcher.pid, signal.SIGINT)
-        try:
-            launcher.wait(timeout=30.0)
-        except subprocess.TimeoutExpired:
-            os.killpg(launcher.pid, signal.SIGKILL)
-            launcher.wait()
-
-
 def timed_calls(node, client, calls: int, gap_s: float, label: str, progress, before_call=None) -> dict:
     """``calls`` greedy select_action round trips, ``gap_s`` apart, after one untimed answered call."""
     import rclpy
@@ -145,6 +125,8 @@ def timed_calls(node, client, calls: int, gap_s: float, label: str, progress, be
 
 def run(calls: int, gap_s: float, overrides: list[str], moving: bool, startup_s: float, baseline: bool,
         progress) -> dict:
+    from vpg_bringup.graph.process import launched_graph
+
     domain = 150 + os.getpid() % 60
     os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     import rclpy
@@ -160,9 +142,9 @@ def run(calls: int, gap_s: float, overrides: list[str], moving: bool, startup_s:
 
     node.create_subscription(Heightmap, "/vpg/heightmap", on_heightmap, 2)
     client = node.create_client(SelectAction, "/vpg/select_action")
-    launcher = start_graph(domain, overrides + (["executor_node:autonomous=true"] if moving else []))
     result: dict = {"calls": calls, "gap_s": gap_s, "moving": moving, "overrides": overrides}
-    try:
+    params = overrides + (["executor_node:autonomous=true"] if moving else [])
+    with launched_graph("sim", params=params, domain_id=domain) as launcher:
         deadline = time.monotonic() + startup_s
         while not (client.service_is_ready() and latest["msg"] is not None):
             if time.monotonic() > deadline or launcher.poll() is not None:
@@ -184,14 +166,12 @@ def run(calls: int, gap_s: float, overrides: list[str], moving: bool, startup_s:
         result["graph"]["cpu_percent_per_process"] = dict(sorted(cpu.items(), key=lambda kv: -kv[1]))
         result["load_avg_1min"] = round(os.getloadavg()[0], 2)
         captured = latest["msg"]
-    finally:
-        stop_graph(launcher)
     if baseline:
         # The baseline, same run: policy_node alone (same parameter files), answering on the last
         # heightmap the graph made, republished before every call; nothing else runs.
         publisher = node.create_publisher(Heightmap, "/vpg/heightmap", 2)
-        alone = start_graph(domain, [o for o in overrides if o.startswith("policy_node:")], nodes="policy_node")
-        try:
+        policy_params = [o for o in overrides if o.startswith("policy_node:")]
+        with launched_graph("sim", params=policy_params, domain_id=domain, nodes="policy_node") as alone:
             deadline = time.monotonic() + startup_s
             while not (client.service_is_ready() and publisher.get_subscription_count()):
                 if time.monotonic() > deadline or alone.poll() is not None:
@@ -199,8 +179,6 @@ def run(calls: int, gap_s: float, overrides: list[str], moving: bool, startup_s:
                 rclpy.spin_once(node, timeout_sec=0.1)
             result["alone"] = timed_calls(node, client, calls, gap_s, "policy_node alone", progress,
                                           before_call=lambda: publisher.publish(captured))
-        finally:
-            stop_graph(alone)
         result["ratio_p50"] = round(result["graph"]["round_trip"]["p50_ms"] / result["alone"]["round_trip"]["p50_ms"], 2)
         result["ratio_p95"] = round(result["graph"]["round_trip"]["p95_ms"] / result["alone"]["round_trip"]["p95_ms"], 2)
     node.destroy_node()

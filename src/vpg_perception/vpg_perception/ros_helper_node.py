@@ -3,9 +3,10 @@ of the executor, its bag recorder, sim_node's controller stand-ins. Its callback
 behind the main node's (a guard stop, a recorder keeping up with 125 Hz).
 
 The helper runs on the owner's context, so it takes the process's remaps (a cell's namespace) and
-parameter files, except ``use_sim_time``: it is off unless asked for. Under ``use_sim_time`` every
-node subscribes to /clock (100 Hz in the sim cell), and a helper on a MultiThreadedExecutor paid
-about a third of a core for those callbacks alone (`vpg bench decision`, docs/benchmarks.md).
+parameter files, except ``use_sim_time``: it is off unless the helper carries its owner's clock.
+Under ``use_sim_time`` every node subscribes to /clock (100 Hz in the sim cell); on the FJT
+stand-in's MultiThreadedExecutor that stream alone held 79 % of sim_node's Python time, with
+sim_node at 90-100 % of a core (py-spy; docs/benchmarks.md, "Decision latency").
 """
 from __future__ import annotations
 
@@ -35,11 +36,9 @@ class HelperNode:
         """Drive ``owner``'s ROS clock from a /clock subscription on this helper, and drop the one
         ``owner`` made for itself under ``use_sim_time`` (nothing changes when it is off).
 
-        rclpy 7.1's MultiThreadedExecutor re-offers a callback that is queued but not yet started on
-        every turn of its loop, so a 100 Hz topic kept executor_node's at a full core (measured:
-        99-101 % with /clock at 100 Hz, 22-25 % at 20 Hz); a SingleThreadedExecutor takes the same
-        stream for a few per cent. The owner's clock still reads sim time; only the thread that
-        feeds it changes."""
+        On rclpy 7.1's MultiThreadedExecutor a 100 Hz /clock kept executor_node at a full core
+        (99-101 %; 22-25 % with /clock at 20 Hz); on a SingleThreadedExecutor the same stream costs a
+        few per cent. The owner's clock still reads sim time; only the thread that feeds it changes."""
         if not owner.get_parameter(USE_SIM_TIME_NAME).value:
             return
         self._clock_source = TimeSource(node=self.node)

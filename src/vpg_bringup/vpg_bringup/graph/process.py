@@ -24,10 +24,12 @@ def _interrupt(signum, _frame) -> None:
 
 @contextlib.contextmanager
 def launched_graph(graph: str = "sim", params: list[str] | None = None, record: str | None = None,
-                   log_stream: TextIO | None = None, domain_id: int | None = None) -> Iterator[subprocess.Popen]:
+                   log_stream: TextIO | None = None, domain_id: int | None = None,
+                   nodes: str | None = None) -> Iterator[subprocess.Popen]:
     """Runs ``vpg launch GRAPH`` on a private ROS domain (also set for this process) until the block ends.
 
     Node output goes to ``log_stream`` (default: discarded) so progress lines stay readable.
+    ``nodes``: a comma-separated subset of the graph's nodes (`vpg launch --nodes`).
     """
     domain = domain_id if domain_id is not None else random.randint(120, 219)
     os.environ["ROS_DOMAIN_ID"] = str(domain)
@@ -37,6 +39,8 @@ def launched_graph(graph: str = "sim", params: list[str] | None = None, record: 
         argv += ["--param", param]
     if record:
         argv += ["--record", record]
+    if nodes:
+        argv += ["--nodes", nodes]
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             stdin=subprocess.DEVNULL, start_new_session=True, errors="replace",
                             preexec_fn=die_with_parent)
