@@ -2,7 +2,6 @@
 a slow slider, a pause and resume, the program stopped mid-motion, a protective stop from a
 collision and a safety mode that is not NORMAL at start. After every stop nothing is sent to the
 arm until an operator calls /vpg/rearm. Every wait is on messages, never on a fixed sleep."""
-import math
 
 import numpy as np
 import pytest
