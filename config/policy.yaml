@@ -68,3 +68,6 @@ policy_node:
     heightmap_buffer: 16
     # Publish /vpg/q_maps/push and /vpg/q_maps/grasp (rgb8 heat maps of the best rotation).
     publish_q_maps: true
+    # The cells this node serves and learns from, comma-separated (cell_1,cell_2: their
+    # /cell_<k>/vpg/... names; `vpg launch --cells N` sets it); "" = one cell, this node's own names.
+    cells: ""

@@ -17,6 +17,7 @@ nodes:
     package: vpg_policy
     executable: policy_node
     params: [sim_cell.yaml, policy.yaml]
+    shared: true  # --cells N: one learner serves every cell
   - name: executor_node
     package: vpg_executor
     executable: executor_node

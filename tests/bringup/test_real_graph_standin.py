@@ -138,15 +138,19 @@ def test_real_graph_clears_the_standin_cell(tmp_path, rclpy_node):
             if watch.objects_after(since_ns) == 0:
                 break
             fresh_ns = since_ns
-            for _attempt in range(5):
+            # As a supervisor does (GraphClient.select): ask again until an answer on a fresh heightmap,
+            # for a minute. The policy's first heightmap may come after its service is discovered (a
+            # fresh-clone run got "no heightmap received yet" on all of 5 quick attempts).
+            asking_until = time.monotonic() + 60.0
+            while True:
                 # The policy answers on the latest heightmap it has: ask once one newer than the action is out.
                 assert spin_until(node, lambda: watch.heightmap_ns > fresh_ns, 30.0), "no fresh heightmap"
                 fresh_ns = watch.heightmap_ns
                 response = wait_for_future(node, select.call_async(SelectAction.Request(explore=False)), 90.0)
                 if response.success and _ns(response.action.heightmap_stamp) > since_ns:
                     break
-            else:
-                pytest.fail(f"no action on a heightmap newer than the last action: {response.message}")
+                if time.monotonic() > asking_until:
+                    pytest.fail(f"no action on a heightmap newer than the last action: {response.message}")
             handle = wait_for_future(node, execute.send_goal_async(ExecutePrimitive.Goal(action=response.action)), 30.0)
             assert handle.accepted, "the executor refused the goal"
             result = wait_for_future(node, handle.get_result_async(), 120.0).result

@@ -72,6 +72,8 @@ class Cell:
         for name, service in self.services.items():
             assert service.wait_for_service(timeout_sec=60.0), f"{name} not offered"
         wait_executor_ready(node)
+        # The arm's position is read before the first goal: wait for the first joint state.
+        assert spin_until(node, lambda: bool(self.joints), 60.0), "no /joint_states from sim_node"
 
     def _diagnostics(self, msg) -> None:
         for status in msg.status:
@@ -223,7 +225,15 @@ def test_a_protective_stop_from_a_collision_latches_until_unlock_play_and_rearm(
     # The controller refuses an unlock within 5 s of the stop (sim time here).
     stopped_at = cell.now_s()
     assert spin_until(cell.node, lambda: cell.now_s() > stopped_at + ur.PROTECTIVE_STOP_UNLOCK_DELAY_S, 120.0)
+    # The test's /clock may lag the sim's under load, so "5 s" by it can still be early for the
+    # driver: an early answer may only be the too-early refusal, and a later call succeeds.
     unlocked = cell.call(ur.DASHBOARD_UNLOCK_PROTECTIVE_STOP)
+    for _ in range(20):
+        if unlocked.success:
+            break
+        assert "until 5s after occurrence" in unlocked.message, unlocked.message
+        spin_until(cell.node, lambda: False, 0.5)
+        unlocked = cell.call(ur.DASHBOARD_UNLOCK_PROTECTIVE_STOP)
     assert unlocked.success, unlocked.message
     cell.set_sim(protective_stop_force_n=150.0)
     assert cell.call(ur.DASHBOARD_PLAY).success
@@ -246,3 +256,38 @@ def test_a_safety_mode_not_normal_at_start_refuses_every_motion(cell):
     cell.set_sim(safety_mode=ur.SAFETY_MODE_NORMAL)
     assert cell.call(ur.DASHBOARD_PLAY).success
     assert_nothing_sent_until_rearm(cell, "SAFEGUARD_STOP")
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_training_supervisor_re_arms_a_stopped_simulated_cell_and_gives_up_on_one_that_cannot_act(cell):
+    """``vpg train``'s side of a stop (graph.backend.GraphCell): after a protective stop it does what
+    an operator does at a simulated cell (unlock, play, /vpg/rearm) and the next action runs; a cell
+    whose actions keep being refused ends the run with CellFault instead of filling it with refusals."""
+    from vpg_bringup.graph.backend import CellFault, GraphCell, GraphDecision
+    from vpg_bringup.graph.client import GraphClient
+    cell = cell()
+    client = GraphClient("test_training_supervisor")
+    try:
+        assert client.execute_client.wait_for_server(timeout_sec=60.0)  # no policy_node in this graph
+        supervised = GraphCell(client, rearm_simulated=True, max_failed_in_a_row=3)
+        cell.set_sim(protective_stop_force_n=2.0)
+        stopped = supervised.step(GraphDecision.of(grasp_at(ON_CUBE_XY)))
+        assert not stopped.ok and "PROTECTIVE_STOP" in stopped.message, stopped.message
+        assert supervised.rearms == 1 and supervised.failed_in_a_row == 1
+        assert spin_until(cell.node, lambda: not cell.needs_operator(), 30.0)
+        cell.set_sim(protective_stop_force_n=150.0)
+        done = supervised.step(GraphDecision.of(grasp_at()))
+        assert done.ok, done.message
+        assert supervised.failed_in_a_row == 0
+
+        # A stop that no re-arm may clear (a real cell, or one the supervisor must not touch).
+        hands_off = GraphCell(client, rearm_simulated=False, max_failed_in_a_row=2)
+        cell.set_sim(safety_mode=ur.SAFETY_MODE_SAFEGUARD_STOP)
+        refused = hands_off.step(GraphDecision.of(grasp_at()))
+        assert not refused.ok and "SAFEGUARD_STOP" in refused.message, refused.message
+        with pytest.raises(CellFault, match="2 actions in a row did not run"):
+            hands_off.step(GraphDecision.of(grasp_at()))
+        assert hands_off.rearms == 0
+    finally:
+        client.close()

@@ -39,3 +39,23 @@ def test_a_transition_waits_for_an_after_heightmap_still_on_its_way():
     core.add_heightmap(2, color, height, WORKSPACE, 0.002)  # the Transition came first, then this
     waiter.join(timeout=60.0)
     assert len(samples) == 1
+
+
+def test_a_before_frame_the_ring_dropped_is_stood_in_for_by_the_decisions_heightmap():
+    # The executor missed the decision's frame and sent its own latest as "before" (stamp 3); by the
+    # time the transition comes, the ring has dropped it. The decision's heightmap (stamp 1) shows
+    # the same scene, and the sample is learnt from it with the version that chose it.
+    core = PolicyCore(PolicyConfig(device="cpu", num_threads=1), buffer_size=2)
+    color, height, _ = block_scene(np.random.default_rng(2))
+    core.add_heightmap(1, color, height, WORKSPACE, 0.002)
+    decision = core.decide(explore=False, allowed=(), max_age_s=0.0)
+    choice = decision.choice
+    for stamp in range(2, 40):
+        core.add_heightmap(stamp, color, height, WORKSPACE, 0.002)
+    args = (choice.primitive, choice.row, choice.col, choice.rotation, 0.0, False, False)
+    sample = core.transition_from_stamps(3, 39, *args, decided_on_ns=1)
+    assert np.array_equal(sample.height_hm, decision.heightmap.height)
+    assert sample.weights_version == decision.weights_version
+    # A stamp that no decision here made stands in for nothing.
+    with pytest.raises(KeyError, match="before stamp 3 ns"):
+        core.transition_from_stamps(3, 39, *args, decided_on_ns=7)

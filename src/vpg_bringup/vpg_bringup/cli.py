@@ -21,6 +21,7 @@ COMMANDS: dict[tuple[str, ...], tuple[str, str]] = {
     ("bench", "executor"): ("vpg_executor.bench", "UR5 IK/FK and trajectory planning speed"),
     ("bench", "recording"): ("vpg_executor.recording_bench", "how much of the fast topics executor_node's bag keeps"),
     ("bench", "decision"): ("vpg_bringup.decision_bench", "select_action latency inside the running sim graph, CPU per node"),
+    ("bench", "fleet"): ("vpg_bringup.fleet_bench", "training throughput of N sim cells and one learner against one cell"),
     ("bench", "camera"): ("vpg_sim_bridge.bench", "simulated camera frame rate, at rest and with the arm moving"),
     ("calibrate",): ("vpg_bringup.calibration.cli", "camera pose in the robot frame from a checkerboard on the tool"),
     ("bag", "info"): ("vpg_executor.bag_cli", "topics, message counts and duration of a recorded bag"),

@@ -8,6 +8,11 @@ the arm at home. Per call it keeps the round trip and the ``inference_ms`` the s
 node process the CPU it used over the timed stretch (from /proc). ``-p NODE:NAME=VALUE`` is handed
 to `vpg launch`, so a setting can be measured on and off back to back. ``--moving`` turns the
 executor's autonomous loop on, so the calls compete with an arm that is working.
+
+``--cells N`` (N >= 2) measures a fleet against one cell, back to back: first the graph of one cell
+as above, then `vpg launch sim --cells N` with one caller per cell, all at once (each its own
+process context and thread, as each cell's supervisor would call), and reports each cell's p50 and
+p95 over the one-cell figures (target: at most 1.5x).
 """
 from __future__ import annotations
 
@@ -21,6 +26,7 @@ import time
 
 TARGET_P50_MS = 150.0
 TARGET_P95_MS = 300.0
+TARGET_FLEET_RATIO = 1.5
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
 
 
@@ -74,18 +80,21 @@ def node_name(pid: int, command: str) -> str:
         parent = int(pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
     except (OSError, ValueError, IndexError):
         return command
+    namespace = next((a.decode(errors="replace").split(":=", 1)[1].strip("/") for a in argv
+                      if a.startswith(b"__ns:=")), "")
     for part in argv[:3]:
         base = os.path.basename(part.decode(errors="replace"))
         if base.endswith("_node") or base.startswith("vpg_"):
-            return base
+            return f"{namespace}/{base}" if namespace else base
     if parent != pid and parent > 1:
         owner = node_name(parent, "")
-        if owner.endswith("_node"):
+        if owner.endswith("_node"):  # cell_1/sim_node too
             return f"{owner} (child process)"
     return command
 
 
-def timed_calls(node, client, calls: int, gap_s: float, label: str, progress, before_call=None) -> dict:
+def timed_calls(node, client, calls: int, gap_s: float, label: str, progress, before_call=None,
+                executor=None) -> dict:
     """``calls`` greedy select_action round trips, ``gap_s`` apart, after one untimed answered call."""
     import rclpy
     from vpg_interfaces.srv import SelectAction
@@ -95,7 +104,7 @@ def timed_calls(node, client, calls: int, gap_s: float, label: str, progress, be
             before_call()
         sent = time.perf_counter()
         future = client.call_async(SelectAction.Request(explore=False, allowed_primitives=[0, 1]))
-        rclpy.spin_until_future_complete(node, future, timeout_sec=60.0)
+        rclpy.spin_until_future_complete(node, future, executor=executor, timeout_sec=60.0)
         return (time.perf_counter() - sent) * 1000.0, future.result()
 
     deadline = time.monotonic() + 120.0
@@ -117,7 +126,7 @@ def timed_calls(node, client, calls: int, gap_s: float, label: str, progress, be
             print(f"  {label}: {index + 1} / {calls} calls, last {elapsed_ms:.0f} ms", file=progress)
         pause_until = time.monotonic() + gap_s
         while time.monotonic() < pause_until:
-            rclpy.spin_once(node, timeout_sec=max(0.0, pause_until - time.monotonic()))
+            rclpy.spin_once(node, executor=executor, timeout_sec=max(0.0, pause_until - time.monotonic()))
     if not round_trips:
         raise RuntimeError(f"{label}: none of the {calls} select_action calls succeeded")
     return {"failed": failed, "round_trip": summary(round_trips), "server_inference": summary(inference)}
@@ -151,19 +160,13 @@ def run(calls: int, gap_s: float, overrides: list[str], moving: bool, startup_s:
                 raise RuntimeError(f"the sim graph did not serve /vpg/select_action with a heightmap within "
                                    f"{startup_s:.0f} s (launcher exit {launcher.poll()})")
             rclpy.spin_once(node, timeout_sec=0.1)
-        pids = descendants(launcher.pid)
-        names = {pid: node_name(pid, cmd) for pid, cmd in pids.items()}
-        cpu_before = {pid: cpu_seconds(pid) for pid in pids}
         count_before, started = latest["count"], time.monotonic()
-        result["graph"] = timed_calls(node, client, calls, gap_s, "graph", progress)
+        timed = {}
+        cpu = graph_cpu(launcher.pid, lambda: timed.update(timed_calls(node, client, calls, gap_s, "graph", progress)))
         window_s = time.monotonic() - started
-        cpu = {}
-        for pid, before in cpu_before.items():
-            after = cpu_seconds(pid)
-            if before is not None and after is not None and after - before > 0.01 * window_s:
-                cpu[names[pid]] = round(100.0 * (after - before) / window_s, 1)
+        result["graph"] = timed
         result["graph"]["heightmaps_per_s"] = round((latest["count"] - count_before) / window_s, 2)
-        result["graph"]["cpu_percent_per_process"] = dict(sorted(cpu.items(), key=lambda kv: -kv[1]))
+        result["graph"]["cpu_percent_per_process"] = cpu
         result["load_avg_1min"] = round(os.getloadavg()[0], 2)
         captured = latest["msg"]
     if baseline:
@@ -187,6 +190,105 @@ def run(calls: int, gap_s: float, overrides: list[str], moving: bool, startup_s:
     return result
 
 
+def graph_cpu(launcher_pid: int, window) -> dict:
+    """CPU % per node process over ``window()`` (a callable that does the timed work)."""
+    pids = descendants(launcher_pid)
+    names = {pid: node_name(pid, cmd) for pid, cmd in pids.items()}
+    before = {pid: cpu_seconds(pid) for pid in pids}
+    started = time.monotonic()
+    window()
+    window_s = time.monotonic() - started
+    cpu = {}
+    for pid, first in before.items():
+        last = cpu_seconds(pid)
+        if first is not None and last is not None and last - first > 0.01 * window_s:
+            cpu[names[pid]] = round(100.0 * (last - first) / window_s, 1)
+    return dict(sorted(cpu.items(), key=lambda kv: -kv[1]))
+
+
+def fleet_run(cells: int, calls: int, gap_s: float, overrides: list[str], startup_s: float, progress) -> dict:
+    """One cell, then ``cells`` cells with a concurrent caller each; per-cell figures and ratios."""
+    import threading
+
+    one = run(calls, gap_s, overrides, False, startup_s, False, progress)
+    from vpg_bringup.graph.process import launched_graph
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from vpg_interfaces.msg import Heightmap
+    from vpg_interfaces.srv import SelectAction
+
+    domain = 150 + os.getpid() % 60
+    callers = []
+    for k in range(1, cells + 1):
+        context = rclpy.context.Context()
+        rclpy.init(context=context)
+        node = rclpy.create_node(f"decision_bench_cell_{k}", context=context)
+        seen = {"count": 0}
+        node.create_subscription(Heightmap, f"/cell_{k}/vpg/heightmap",
+                                 lambda _msg, seen=seen: seen.update(count=seen["count"] + 1), 2)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        seen["executor"] = executor
+        callers.append((f"cell_{k}", context, node, node.create_client(SelectAction, f"/cell_{k}/vpg/select_action"),
+                        seen))
+    result = {"calls": calls, "gap_s": gap_s, "cells": cells, "one_cell": one["graph"], "fleet": {}}
+    with launched_graph("sim", params=overrides, domain_id=domain, cells=cells) as launcher:
+        deadline = time.monotonic() + startup_s
+        for name, _context, node, client, seen in callers:
+            while not (client.service_is_ready() and seen["count"] > 0):
+                if time.monotonic() > deadline or launcher.poll() is not None:
+                    raise RuntimeError(f"{name} did not serve select_action with a heightmap within {startup_s:.0f} s "
+                                       f"(launcher exit {launcher.poll()})")
+                seen["executor"].spin_once(timeout_sec=0.1)
+
+        def all_cells() -> None:
+            errors = []
+
+            def one_caller(name, node, client, executor):
+                try:
+                    result["fleet"][name] = timed_calls(node, client, calls, gap_s, name, progress,
+                                                        executor=executor)
+                except Exception as error:  # reported below, after the other callers finish
+                    errors.append(f"{name}: {error}")
+
+            threads = [threading.Thread(target=one_caller, args=(name, node, client, seen["executor"]))
+                       for name, _c, node, client, seen in callers]
+            for thread in threads:
+                thread.start()
+            for thread in threads:
+                thread.join()
+            if errors:
+                raise RuntimeError("; ".join(errors))
+
+        result["fleet_cpu_percent_per_process"] = graph_cpu(launcher.pid, all_cells)
+        result["load_avg_1min"] = round(os.getloadavg()[0], 2)
+    for _name, context, node, _client, seen in callers:
+        seen["executor"].shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    base = one["graph"]["round_trip"]
+    result["ratios"] = {name: {"p50": round(f["round_trip"]["p50_ms"] / base["p50_ms"], 2),
+                               "p95": round(f["round_trip"]["p95_ms"] / base["p95_ms"], 2)}
+                        for name, f in result["fleet"].items()}
+    result["target_ratio"] = TARGET_FLEET_RATIO
+    return result
+
+
+def print_fleet(result: dict) -> None:
+    one = result["one_cell"]["round_trip"]
+    print(f"select_action from another process, {result['calls']} calls per cell, arm at home, "
+          f"load avg {result['load_avg_1min']:.1f}")
+    print(f"  one cell            p50 {one['p50_ms']:6.1f} ms  p95 {one['p95_ms']:6.1f} ms")
+    for name, phase in result["fleet"].items():
+        rt, ratio = phase["round_trip"], result["ratios"][name]
+        print(f"  {result['cells']} cells, {name:7s} p50 {rt['p50_ms']:6.1f} ms  p95 {rt['p95_ms']:6.1f} ms "
+              f"({phase['failed']} failed): {ratio['p50']:.2f}x and {ratio['p95']:.2f}x the one cell")
+    print(f"  target: each cell at most {result['target_ratio']:g}x the one cell")
+    print("  CPU, one cell: " + ", ".join(f"{k} {v:.0f}%" for k, v in result["one_cell"]["cpu_percent_per_process"].items()))
+    print(f"  CPU, {result['cells']} cells: " + ", ".join(f"{k} {v:.0f}%"
+                                               for k, v in result["fleet_cpu_percent_per_process"].items()))
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="vpg bench decision", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -199,10 +301,27 @@ def main(argv=None) -> int:
     parser.add_argument("--no-baseline", action="store_true",
                         help="skip the baseline (policy_node alone on the graph's last heightmap)")
     parser.add_argument("--startup-s", type=float, default=180.0, help="how long the graph may take to serve (s)")
+    parser.add_argument("--cells", type=int, default=0, metavar="N",
+                        help="N >= 2: one cell, then N cells with a caller each at once; per-cell ratios")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = parser.parse_args(argv)
     if args.calls < 1 or args.gap_s < 0:
         parser.error("--calls must be >= 1 and --gap-s >= 0")
+    if args.cells == 1 or args.cells < 0:
+        parser.error("--cells compares N >= 2 cells with one")
+    if args.cells:
+        if args.moving:
+            parser.error("--moving applies to the one-cell measurement only")
+        try:
+            result = fleet_run(args.cells, args.calls, args.gap_s, args.param, args.startup_s, sys.stderr)
+        except RuntimeError as error:
+            print(f"vpg bench decision: {error}", file=sys.stderr)
+            return 1
+        if args.json:
+            print(json.dumps(result, indent=2))
+        else:
+            print_fleet(result)
+        return 0
     try:
         result = run(args.calls, args.gap_s, args.param, args.moving, args.startup_s, not args.no_baseline,
                      sys.stderr)

@@ -97,6 +97,8 @@ class RunRecord:
     objects_left: int | None = None
     end_reason: str = ""
     wall_time_s: float = 0.0
+    # The cell that ran it ("" for a graph of one cell or in-process): `vpg evaluate --cells N`.
+    cell: str = ""
 
     @property
     def complete(self) -> bool:

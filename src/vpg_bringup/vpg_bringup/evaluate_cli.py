@@ -7,6 +7,9 @@ is clear or more than 10 consecutive actions change nothing. The policy is teste
 stored in its checkpoint on both paths. Writes evaluation.json, evaluation.md and evaluation.png
 under --out; --json prints the summary on stdout.
 
+--cells N spreads the runs over the N cells of one graph with one shared policy_node (`vpg launch
+sim --cells N`): the same runs and seeds as with one cell, each record naming its cell.
+
 Scenarios: --scenario (repeatable) picks them by kind; --random N and --test-cases DIR add theirs;
 with none of these, the paper's: random-30 and the 11 shipped upstream test cases.
 """
@@ -51,6 +54,9 @@ def build_parser() -> argparse.ArgumentParser:
                              "/sim/contacts, /vpg/executor_phase and "
                              "/vpg/transitions (an existing bag is not overwritten)")
     parser.add_argument("--attach", action="store_true", help="use an already running graph instead of starting one")
+    parser.add_argument("--cells", type=positive_int, metavar="N",
+                        help="spread the runs over N simulated cells that share one policy_node (graph path; with "
+                             "--attach, the cells cell_1..cell_N of a running `vpg launch sim --cells N`)")
     parser.add_argument("--max-no-change", type=non_negative_int, default=10,
                         help="a run fails after more than this many consecutive actions that change nothing")
     parser.add_argument("--jaw-colour-tolerance", type=float, metavar="T",
@@ -82,6 +88,16 @@ def inprocess_backend(weights: pathlib.Path, method: str, overrides: dict | None
         yield cell, agent
 
 
+def _test_parameters(weights: pathlib.Path, method: str, overrides: dict | None,
+                     test_case_dir: pathlib.Path | None) -> list[str]:
+    """`vpg launch --param` values that set the graph up to test ``weights``."""
+    from vpg_bringup.policy_settings import launch_parameters
+    params = launch_parameters(weights, method, overrides)
+    if test_case_dir is not None:
+        params.append(f"sim_node:test_case_roots={json.dumps([str(test_case_dir.resolve())])}")
+    return params
+
+
 @contextlib.contextmanager
 def graph_backend(weights: pathlib.Path, method: str, attach: bool = False, record: str | None = None,
                   log_stream=None, wait_s: float = 120.0, test_case_dir: pathlib.Path | None = None,
@@ -92,17 +108,38 @@ def graph_backend(weights: pathlib.Path, method: str, attach: bool = False, reco
     from vpg_bringup.graph.backend import GraphAgent, GraphCell
     from vpg_bringup.graph.client import GraphClient
     from vpg_bringup.graph.process import launched_graph
-    from vpg_bringup.policy_settings import launch_parameters
     with contextlib.ExitStack() as stack:
         if not attach:
-            params = launch_parameters(weights, method, overrides)
-            if test_case_dir is not None:
-                params.append(f"sim_node:test_case_roots={json.dumps([str(test_case_dir.resolve())])}")
-            stack.enter_context(launched_graph("sim", params=params, record=record, log_stream=log_stream))
+            stack.enter_context(launched_graph("sim", params=_test_parameters(weights, method, overrides, test_case_dir),
+                                               record=record, log_stream=log_stream))
         client = GraphClient()
         stack.callback(client.close)
         client.wait_for_graph(timeout_s=wait_s)
         yield GraphCell(client), GraphAgent(client)
+
+
+@contextlib.contextmanager
+def fleet_backend(weights: pathlib.Path, method: str, cells: int, attach: bool = False, record: str | None = None,
+                  log_stream=None, wait_s: float = 240.0, test_case_dir: pathlib.Path | None = None,
+                  overrides: dict | None = None):
+    """[EvaluationCell] of a graph of ``cells`` cells and one policy_node set up to test ``weights``
+    (started here, or ``attach``: one already running); ``graph_backend``'s arguments otherwise."""
+    from vpg_bringup.graph.backend import GraphAgent, GraphCell
+    from vpg_bringup.graph.client import GraphClient
+    from vpg_bringup.graph.launcher import cell_names
+    from vpg_bringup.graph.process import launched_graph
+    with contextlib.ExitStack() as stack:
+        if not attach:
+            stack.enter_context(launched_graph("sim", params=_test_parameters(weights, method, overrides, test_case_dir),
+                                               record=record, log_stream=log_stream, cells=cells))
+        fleet = []
+        for name in cell_names(cells):
+            client = GraphClient(f"vpg_evaluate_{name}", cell=name)
+            stack.callback(client.close)
+            fleet.append(evaluation.EvaluationCell(name, GraphCell(client), GraphAgent(client)))
+        for member in fleet:
+            member.cell.client.wait_for_graph(timeout_s=wait_s)
+        yield fleet
 
 
 def inprocess_recorder(name: str | None):
@@ -140,15 +177,22 @@ def main(argv: list[str] | None = None) -> int:
                      if args.jaw_colour_tolerance is not None else None)
         if args.learn_online and not args.inprocess:
             raise ValueError("--learn-online needs --inprocess (policy_node does not learn in tests yet)")
-        backend = (inprocess_backend(weights, args.method, overrides, record_trace=recorder is not None,
-                                     learn_online=args.learn_online)
-                   if args.inprocess else
-                   graph_backend(weights, args.method, args.attach, args.record, log_stream,
-                                 test_case_dir=args.test_cases, overrides=overrides))
-        on_step = (lambda record, step, decision: recorder.write_step(step, decision)) if recorder else None
-        with backend as (cell, agent):
-            records = evaluation.evaluate(cell, agent, scenarios, args.runs, args.seed, args.max_no_change,
-                                          on_step=on_step, learn_online=args.learn_online)
+        if args.cells and args.inprocess:
+            raise ValueError("--cells spreads runs over the cells of a node graph; --inprocess runs one cell")
+        if args.cells:
+            with fleet_backend(weights, args.method, args.cells, args.attach, args.record, log_stream,
+                               test_case_dir=args.test_cases, overrides=overrides) as fleet:
+                records = evaluation.evaluate_on_cells(fleet, scenarios, args.runs, args.seed, args.max_no_change)
+        else:
+            backend = (inprocess_backend(weights, args.method, overrides, record_trace=recorder is not None,
+                                         learn_online=args.learn_online)
+                       if args.inprocess else
+                       graph_backend(weights, args.method, args.attach, args.record, log_stream,
+                                     test_case_dir=args.test_cases, overrides=overrides))
+            on_step = (lambda record, step, decision: recorder.write_step(step, decision)) if recorder else None
+            with backend as (cell, agent):
+                records = evaluation.evaluate(cell, agent, scenarios, args.runs, args.seed, args.max_no_change,
+                                              on_step=on_step, learn_online=args.learn_online)
     except (FileNotFoundError, FileExistsError, ValueError, CheckpointError) as error:
         print(f"vpg evaluate: {error}", file=sys.stderr)
         return 2
@@ -166,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
             log_stream.close()
     summary = evaluation.write_reports(args.out, args.method, records, {
         "weights": str(weights), "seed": args.seed, "runs_per_scenario": args.runs,
-        "path": "inprocess" if args.inprocess else "graph",
+        "path": "inprocess" if args.inprocess else "graph", "cells": args.cells or 1,
         "jaw_colour_tolerance_override": args.jaw_colour_tolerance, "learn_online": args.learn_online,
         "scenario_list": [s._asdict() for s in scenarios]})
     print(evaluation.markdown_table((args.method, evaluation.scenario_metrics(n, r)) for n, r in records.items()),

@@ -11,6 +11,7 @@ import dataclasses
 import json
 import pathlib
 import sys
+import threading
 import time
 from typing import Iterable, NamedTuple
 
@@ -77,6 +78,15 @@ def scenarios(random_objects: int | None, test_cases: pathlib.Path | None, max_c
     return out
 
 
+def run_line(done: int, total: int, started: float, record: RunRecord) -> str:
+    """The progress line of a finished run: count, ETA from the mean run so far, cell, outcome."""
+    eta = (time.monotonic() - started) / done * (total - done)
+    who = f"{record.cell}: " if record.cell else ""
+    return (f"[evaluate {done}/{total}, ETA {eta / 60:.1f} min] {who}{record.scenario} seed {record.seed}: "
+            f"{record.grasp_successes}/{record.num_objects} objects in {record.actions} actions "
+            f"({record.grasp_attempts} grasps), {record.end_reason}")
+
+
 def evaluate(cell: Cell, agent: Agent, scenario_list: Iterable[Scenario], runs: int, seed: int,
              max_no_change: int = 10, progress=None, on_step: OnStep | None = None,
              learn_online: bool = False) -> dict[str, list[RunRecord]]:
@@ -97,10 +107,87 @@ def evaluate(cell: Cell, agent: Agent, scenario_list: Iterable[Scenario], runs: 
                                  train=learn_online, reset_weights=True, max_no_change=max_no_change, on_step=on_step)
             records.setdefault(name, []).append(record)
             done += 1
-            eta = (time.monotonic() - started) / done * (total - done)
-            print(f"[evaluate {done}/{total}, ETA {eta / 60:.1f} min] {name} seed {seed + i}: "
-                  f"{record.grasp_successes}/{record.num_objects} objects in {record.actions} actions "
-                  f"({record.grasp_attempts} grasps), {record.end_reason}", file=progress, flush=True)
+            print(run_line(done, total, started, record), file=progress, flush=True)
+    return records
+
+
+@dataclasses.dataclass(frozen=True)
+class EvaluationCell:
+    """One cell of a fleet graph as an evaluation drives it (``evaluate_on_cells``)."""
+
+    name: str
+    cell: Cell
+    agent: Agent
+
+
+def evaluate_on_cells(cells: list[EvaluationCell], scenario_list: Iterable[Scenario], runs: int, seed: int,
+                      max_no_change: int = 10, progress=None) -> dict[str, list[RunRecord]]:
+    """``evaluate`` spread over the cells of a fleet graph (`vpg evaluate --cells N`): every cell
+    takes the next run not yet taken, so the runs and their seeds are those of a one-cell
+    evaluation, each record names the cell that ran it, and the records come back in run order
+    whichever cell finished first. The policy is shared and does not learn, so a weight reset at
+    the start of one cell's run (the test protocol) leaves the other cells' runs as they were.
+
+    A cell that fails (its nodes died) is reported and takes no more runs; its run in hand goes
+    back to the others. RuntimeError when every cell failed with runs left."""
+    progress = sys.stderr if progress is None else progress
+    scenario_list = list(scenario_list)
+    # Runs not yet taken, in run order; a failing cell puts its run back at the front. Under ``lock``.
+    jobs = [(k, i, name, num_objects, test_case)
+            for k, (name, num_objects, test_case) in enumerate(scenario_list) for i in range(runs)]
+    total = len(jobs)
+    done: dict[tuple[int, int], RunRecord] = {}
+    failures: dict[str, str] = {}
+    lock = threading.Lock()
+    started = time.monotonic()
+    in_hand = [0]
+
+    def next_job():
+        """The next run, or None once none is left nor in another cell's hands (a failing cell puts
+        its run back, so an idle cell waits while others still run)."""
+        while True:
+            with lock:
+                if jobs:
+                    in_hand[0] += 1
+                    return jobs.pop(0)
+                if in_hand[0] == 0:
+                    return None
+            time.sleep(0.2)
+
+    def worker(ec: EvaluationCell) -> None:
+        while True:
+            job = next_job()
+            if job is None:
+                return
+            k, i, name, num_objects, test_case = job
+            try:
+                record = run_episode(ec.cell, ec.agent, name, num_objects, test_case, seed + i, explore=False,
+                                     train=False, reset_weights=True, max_no_change=max_no_change)
+            except Exception as error:  # this cell is out; its run goes back to the others
+                with lock:
+                    jobs.insert(0, job)
+                    in_hand[0] -= 1
+                    failures[ec.name] = str(error) or type(error).__name__
+                    print(f"vpg evaluate: {ec.name} stopped: {failures[ec.name]}; its run {name} seed {seed + i} "
+                          "goes to another cell", file=progress, flush=True)
+                return
+            record.cell = ec.name
+            with lock:
+                in_hand[0] -= 1
+                done[(k, i)] = record
+                print(run_line(len(done), total, started, record), file=progress, flush=True)
+
+    threads = [threading.Thread(target=worker, args=(ec,), name=ec.name, daemon=True) for ec in cells]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    if len(done) < total:
+        raise RuntimeError(f"every cell failed with {total - len(done)} of {total} runs left: "
+                           + "; ".join(f"{n}: {why}" for n, why in failures.items()))
+    records: dict[str, list[RunRecord]] = {}
+    for (k, i) in sorted(done):
+        records.setdefault(scenario_list[k].name, []).append(done[(k, i)])
     return records
 
 

@@ -47,6 +47,16 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/train"))
     parser.add_argument("--record", metavar="NAME", help="also record the training run to bags/NAME.mcap")
     parser.add_argument("--graph-log", type=pathlib.Path, help="write the nodes' output to this file")
+    parser.add_argument("--transport", choices=("shm", "udp"),
+                        help="through the graph: the nodes' Fast DDS transports (vpg launch --transport; udp "
+                             "moves every byte as between hosts)")
+    parser.add_argument("--start-discovery-server", type=positive_int, metavar="PORT",
+                        help="through the graph: find the nodes through a Fast DDS discovery server on this "
+                             "UDP port instead of multicast (vpg launch --start-discovery-server)")
+    parser.add_argument("--cells", type=positive_int, metavar="N",
+                        help="train in N simulated cells at once (vpg launch sim --cells N): one policy_node "
+                             "learns from all of them; each cell has its own scene seeds "
+                             "(--seed + 1000 (k - 1) + episode) and the log names the cell of each action")
     parser.add_argument("--inprocess", action="store_true",
                         help="run the same libraries in this process instead of through the node graph (faster)")
     parser.add_argument("--minutes", type=positive_float, help="stop (and save) after this wall-clock time")
@@ -109,6 +119,11 @@ def inprocess_backend(args, run: training.TrainingRun, log_path: pathlib.Path):
         training.cut_log(log_path, agent.trainer.iteration)
 
 
+# Training in simulated cells: a stopped cell is re-armed as an operator would, and a cell whose
+# actions keep not running (5 in a row, re-arms included) stops instead of filling the run with refusals.
+SIM_TRAINING_FAULTS = {"rearm_simulated": True, "max_failed_in_a_row": 5}
+
+
 @contextlib.contextmanager
 def graph_backend(args, run: training.TrainingRun, log_path: pathlib.Path):
     """(cell, agent, None) over a graph started here; policy_node learns from /vpg/transitions and
@@ -130,13 +145,66 @@ def graph_backend(args, run: training.TrainingRun, log_path: pathlib.Path):
               f"policy_node:checkpoint_dir={(args.out / 'checkpoints').resolve()}", "policy_node:resume=true"]
     graph_log = open(args.graph_log, "w") if args.graph_log else None
     try:
-        with launched_graph("sim", params=params, record=args.record, log_stream=graph_log):
+        with launched_graph("sim", params=params, record=args.record, log_stream=graph_log,
+                            discovery_server_port=args.start_discovery_server, transport=args.transport):
             client = GraphClient()
             try:
                 client.wait_for_graph(timeout_s=180)
-                yield GraphCell(client), GraphAgent(client), None
+                yield GraphCell(client, **SIM_TRAINING_FAULTS), GraphAgent(client), None
             finally:
                 client.close()
+    finally:
+        if graph_log:
+            graph_log.close()
+
+
+def train_cells(args, run: training.TrainingRun, log_path: pathlib.Path) -> tuple[int, str]:
+    """``--cells N``: a graph of N cells and one learner, one episode loop per cell
+    (vpg_bringup.fleet_training); resumes from the log like the graph path."""
+    import signal
+    import threading
+    from vpg_bringup import fleet_training
+    from vpg_bringup.graph.backend import GraphAgent, GraphCell
+    from vpg_bringup.graph.client import GraphClient
+    from vpg_bringup.graph.launcher import cell_names
+    from vpg_bringup.graph.process import launched_graph
+    rows = training.read_log(log_path)
+    run.iteration = rows[-1]["iteration"] if rows else 0
+    run.wall_offset_s = rows[-1]["wall_s"] if rows else 0.0
+    if run.iteration >= args.iterations:
+        print(f"vpg train: {args.out} already holds {run.iteration} iterations (>= --iterations)", file=sys.stderr)
+        return run.iteration, ""
+    names = cell_names(args.cells)
+    (args.out / "train_config.json").write_text(json.dumps(
+        {"method": args.method, "objects": args.objects, "seed": args.seed, "iterations": args.iterations,
+         **training.scenario_summary(run), "path": "graph", "cells": names,
+         "cell_seeds": {n: fleet_training.cell_seed(args.seed, k) for k, n in enumerate(names, 1)}}, indent=2))
+    params = [f"policy_node:method={args.method}", "policy_node:training=true", "policy_node:weights=",
+              f"policy_node:checkpoint_dir={(args.out / 'checkpoints').resolve()}", "policy_node:resume=true"]
+    stop = threading.Event()
+    graph_log = open(args.graph_log, "w") if args.graph_log else None
+    clients = []
+    try:
+        with launched_graph("sim", params=params, record=args.record, log_stream=graph_log, cells=args.cells,
+                            discovery_server_port=args.start_discovery_server, transport=args.transport):
+            # SIGTERM ends the run after the actions in hand, like Ctrl-C.
+            previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+            try:
+                clients = [GraphClient(f"vpg_supervisor_{n}", cell=n) for n in names]
+                for client in clients:
+                    client.wait_for_graph(timeout_s=240)
+                cells = [fleet_training.FleetCell(n, GraphCell(c, **SIM_TRAINING_FAULTS), GraphAgent(c),
+                                                   fleet_training.cell_seed(args.seed, k))
+                         for k, (n, c) in enumerate(zip(names, clients), 1)]
+                fleet_training.resume_cells(cells, rows)
+                if rows:
+                    print(f"vpg train: resuming from {log_path} at iteration {run.iteration}", file=sys.stderr)
+                return fleet_training.train_fleet(cells, run, log_path, stop,
+                                                  weights_version=lambda: clients[0].weights_version)
+            finally:
+                signal.signal(signal.SIGTERM, previous)
+                for client in clients:
+                    client.close()
     finally:
         if graph_log:
             graph_log.close()
@@ -157,6 +225,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--packed-fraction applies to --scenario mixed only (got --scenario {args.scenario})")
     if args.bags and args.scenario != training.RANDOM:
         parser.error("--scenario chooses the scenes of training in the cell; --bags trains on recorded transitions")
+    if args.bags and args.cells:
+        parser.error("--cells trains in running cells; --bags trains on recorded transitions (of any cells)")
     if args.bags:
         from vpg_bringup.offline.train import train_offline
         try:
@@ -178,15 +248,22 @@ def main(argv: list[str] | None = None) -> int:
                                    packed_requests=tuple(args.packed_scene or ("packed",)))
     except ValueError as error:
         parser.error(str(error))
+    if args.inprocess and (args.transport or args.start_discovery_server):
+        parser.error("--transport and --start-discovery-server configure the node graph; not with --inprocess")
+    if args.cells and args.inprocess:
+        parser.error("--cells runs N cells through the node graph; it does not combine with --inprocess")
     backend = inprocess_backend if args.inprocess else graph_backend
     reason = ""
     try:
-        with backend(args, run, log_path) as (cell, agent, recorder):
-            if run.iteration >= args.iterations:
-                print(f"vpg train: {args.out} already holds {run.iteration} iterations (>= --iterations)",
-                      file=sys.stderr)
-            else:
-                _, reason = training.train(cell, agent, run, log_path, recorder)
+        if args.cells:
+            _, reason = train_cells(args, run, log_path)
+        else:
+            with backend(args, run, log_path) as (cell, agent, recorder):
+                if run.iteration >= args.iterations:
+                    print(f"vpg train: {args.out} already holds {run.iteration} iterations (>= --iterations)",
+                          file=sys.stderr)
+                else:
+                    _, reason = training.train(cell, agent, run, log_path, recorder)
     except (GraphUnavailable, RuntimeError) as error:
         print(f"\nvpg train: {error}", file=sys.stderr)
         return 1
@@ -200,4 +277,5 @@ def main(argv: list[str] | None = None) -> int:
     if reason:
         print(f"\nvpg train: stopped ({reason}) at iteration {last}; log {log_path}, curve "
               f"{args.out / 'train_curve.png'}, checkpoints {args.out / 'checkpoints'}", file=sys.stderr)
-    return 0
+    from vpg_bringup.fleet_training import EVERY_CELL_FAILED
+    return 1 if reason == EVERY_CELL_FAILED else 0

@@ -52,6 +52,7 @@ class TrainLogRow:
     label: float = math.nan
     scenario: str = RANDOM  # the episode's scene: RANDOM or PACKED
     scene: str = ""  # a packed episode's request ("packed", "packed:<family>"); "" for a random drop
+    cell: str = ""  # the fleet cell that acted (``vpg train --cells N``); "" for a run of one cell
 
 
 def read_log(path: pathlib.Path) -> list[dict]:

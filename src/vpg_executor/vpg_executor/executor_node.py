@@ -36,6 +36,7 @@ from .robot_ready import REARM_SERVICE
 from .ros_motion import ControlMsgsBackend, make_trajectory_backend
 from .ros_recording import DEFAULT_RECORD_TOPICS, TopicRecorder
 from .step_runner import PHASE_TOPIC, StepRunner
+from vpg_perception.ros_names import in_cell
 
 # At shutdown: how long a running goal gets to stop the arm and end (it polls every few ms; the
 # rest of the launcher's 5 s grace is for closing the bag).
@@ -66,9 +67,9 @@ class ExecutorNode(Node):
         check_velocity_limit(kinematics, self.config.joint_velocity_limit)
         self.get_logger().info(f"arm: {kinematics.model.describe()}")
         self.group = ReentrantCallbackGroup()
-        self.transition_pub = self.create_publisher(Transition, "/vpg/transitions", 10)
+        self.transition_pub = self.create_publisher(Transition, "vpg/transitions", 10)
         # A dozen phases a primitive, all of them kept for a late reader or a busy recorder.
-        self.phase_pub = self.create_publisher(PrimitivePhase, PHASE_TOPIC, 50)
+        self.phase_pub = self.create_publisher(PrimitivePhase, in_cell(PHASE_TOPIC), 50)
         self.backend = self.make_backend(values["trajectory_interface"])
         self.recording = None
         if values["record"]:
@@ -78,14 +79,14 @@ class ExecutorNode(Node):
             self.get_logger().info(f"recording to {path}")
         self.runner = StepRunner(self, self.backend, self.cell, self.config, self.transition_pub, self.recording,
                                  values["heightmap_timeout_s"], self.phase_pub)
-        self.create_subscription(Heightmap, "/vpg/heightmap", self.runner.heightmap_callback, 2,
+        self.create_subscription(Heightmap, "vpg/heightmap", self.runner.heightmap_callback, 2,
                                  callback_group=self.group)
-        self.select_client = self.create_client(SelectAction, "/vpg/select_action", callback_group=self.group)
-        self.action_server = ActionServer(self, ExecutePrimitive, "/vpg/execute", self.execute_callback,
+        self.select_client = self.create_client(SelectAction, "vpg/select_action", callback_group=self.group)
+        self.action_server = ActionServer(self, ExecutePrimitive, "vpg/execute", self.execute_callback,
                                           goal_callback=self.goal_callback, cancel_callback=self.cancel_callback,
                                           callback_group=self.group)
-        self.create_service(Trigger, REARM_SERVICE, self.rearm_callback, callback_group=self.group)
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_service(Trigger, in_cell(REARM_SERVICE), self.rearm_callback, callback_group=self.group)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.create_timer(1.0, self.diagnostics_callback, callback_group=self.group)
         self.stop_event = threading.Event()
         self.loop_thread = None

@@ -21,6 +21,7 @@ from std_msgs.msg import Float64MultiArray
 from .config import ExecutorConfig
 from .gripper_interface import PARALLEL_GRIPPER_ACTION, WidthTracker, action_outcome, settled_width
 from .motion import Cancelled, MotionError
+from vpg_perception.ros_names import in_cell
 
 STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)
@@ -49,7 +50,7 @@ class RosGripper:
         self._grip: tuple[bool, float] | None = None
         # The state streams on ``state_node`` when given (the backend's helper thread), else on ``node``.
         states = state_node or node
-        states.create_subscription(JointState, config.gripper_state_topic, self._state_callback, STATE_QOS,
+        states.create_subscription(JointState, in_cell(config.gripper_state_topic), self._state_callback, STATE_QOS,
                                    callback_group=None if state_node else callback_group)
         self.grip_topic = config.grip_detected_topic
         if self.grip_topic:
@@ -62,7 +63,7 @@ class RosGripper:
                     "the OnRobot driver's)")
                 self.grip_topic = ""
             else:
-                states.create_subscription(GripperState, self.grip_topic, self._grip_callback, GRIP_STATE_QOS,
+                states.create_subscription(GripperState, in_cell(self.grip_topic), self._grip_callback, GRIP_STATE_QOS,
                                            callback_group=None if state_node else callback_group)
         self._publisher = self._client = self._goal_type = None
         if self.interface == PARALLEL_GRIPPER_ACTION:
@@ -73,11 +74,11 @@ class RosGripper:
                                    "install ros-jazzy-control-msgs on the robot PC, or scripts/setup.sh here") from None
             from .ros_action_client import LockedActionClient
             self._goal_type = ParallelGripperCommand
-            self._client = LockedActionClient(node, ParallelGripperCommand, self.action_name,
+            self._client = LockedActionClient(node, ParallelGripperCommand, in_cell(self.action_name),
                                               callback_group=callback_group)
             self._server_seen = False
         else:
-            self._publisher = node.create_publisher(Float64MultiArray, config.gripper_command_topic, 10)
+            self._publisher = node.create_publisher(Float64MultiArray, in_cell(config.gripper_command_topic), 10)
         self.command_topic = config.gripper_command_topic
 
     def describe(self) -> str:

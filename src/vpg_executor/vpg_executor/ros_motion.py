@@ -41,11 +41,14 @@ from .motion import Cancelled, ContactStop, MotionError
 from .robot_ready import REARM_SERVICE, RobotNotReady, ScaledClock
 from .ros_gripper import RosGripper
 from .trajectory import ExecutionWatch, PlannedTrajectory, plan_stop
+from vpg_perception.ros_names import in_cell
 
 TRAJECTORY_TOPIC = "/scaled_joint_trajectory_controller/joint_trajectory"
 SENT_TRAJECTORY_TOPIC = "/vpg/executor_trajectory"
 JOINT_STATES_TOPIC = "/joint_states"
 WRENCH_TOPIC = "/force_torque_sensor_broadcaster/wrench"
+# How long a motion waits for the first joint state after start-up (wall s).
+FIRST_JOINT_STATES_WAIT_S = 10.0
 # Sensor data QoS: best effort matches a reliable publisher (the UR driver's, sim_node's) and a
 # best-effort one. Deep enough for a second of 125 Hz samples should the process stall.
 WRENCH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=125, reliability=ReliabilityPolicy.BEST_EFFORT,
@@ -123,19 +126,20 @@ class RosTopicBackend:
         self.node = node
         self.config = config
         self._lock = threading.Lock()
+        self._first_joints = threading.Event()
         self._joints: np.ndarray | None = None
         self._velocities = np.zeros(6)
         self._joints_time_s = 0.0
-        self.trajectory_pub = node.create_publisher(JointTrajectoryMsg, TRAJECTORY_TOPIC, 10)
+        self.trajectory_pub = node.create_publisher(JointTrajectoryMsg, in_cell(TRAJECTORY_TOPIC), 10)
         # Every trajectory sent, whichever interface carries it (an action goal is not on any
         # topic), so that a bag and a test see what the arm was told.
-        self.sent_pub = node.create_publisher(JointTrajectoryMsg, SENT_TRAJECTORY_TOPIC, 10)
+        self.sent_pub = node.create_publisher(JointTrajectoryMsg, in_cell(SENT_TRAJECTORY_TOPIC), 10)
         # The fast streams (joints, gripper, wrench, robot status, /clock) go to a hidden helper node
         # (leading underscore: `ros2 node list` shows the node it serves) on a thread of its own:
         # the node's MultiThreadedExecutor keeps the actions, services and the heightmap.
         self._streams = HelperNode(f"_{node.get_name()}_streams", node.context)
         self._stream_node = self._streams.node
-        self._stream_node.create_subscription(JointState, JOINT_STATES_TOPIC, self.joint_states_callback, 50)
+        self._stream_node.create_subscription(JointState, in_cell(JOINT_STATES_TOPIC), self.joint_states_callback, 50)
         # The gripper's topics or action, as gripper_interface says (config: gripper_*).
         self.gripper = RosGripper(node, config, callback_group, lambda: self.config, self.check_ready,
                                   state_node=self._stream_node)
@@ -145,7 +149,7 @@ class RosTopicBackend:
         # WrenchSamples, numbered in arrival order (one thread runs the callback).
         self._wrench_samples: collections.deque = collections.deque(maxlen=WRENCH_BUFFER)
         self._wrench_count = 0
-        self._stream_node.create_subscription(WrenchStamped, WRENCH_TOPIC, self.wrench_callback, WRENCH_QOS)
+        self._stream_node.create_subscription(WrenchStamped, in_cell(WRENCH_TOPIC), self.wrench_callback, WRENCH_QOS)
         # The safety gate's status topics share that thread: a stop is seen within one callback.
         self.robot = None
         if config.require_robot_ready:
@@ -173,6 +177,7 @@ class RosTopicBackend:
             qd = np.zeros(len(q))
         with self._lock:
             self._joints, self._velocities, self._joints_time_s = q, qd, self.now_s()
+        self._first_joints.set()
 
     def wrench_callback(self, msg: WrenchStamped) -> None:
         wrench = wrench_array(msg)
@@ -339,9 +344,12 @@ class RosTopicBackend:
             return self._joints is not None
 
     def joint_positions(self) -> np.ndarray:
+        # A goal may come as soon as the services are discovered, before this node has matched the
+        # driver's joint states (a few seconds through a discovery server): wait for the first.
+        if not self._first_joints.wait(timeout=FIRST_JOINT_STATES_WAIT_S):
+            raise MotionError(f"no {JOINT_STATES_TOPIC} received within {FIRST_JOINT_STATES_WAIT_S:g} s; is the robot "
+                              "driver (or sim_node) running?")
         with self._lock:
-            if self._joints is None:
-                raise MotionError(f"no {JOINT_STATES_TOPIC} received yet; is the robot driver (or sim_node) running?")
             return self._joints.copy()
 
     def _stop(self) -> PlannedTrajectory:
@@ -455,7 +463,7 @@ def make_trajectory_backend(node, config: ExecutorConfig, callback_group, reques
     Raises ValueError when the interface cannot be had."""
     def server_found(timeout_s: float) -> bool:
         from control_msgs.action import FollowJointTrajectory
-        probe = ActionClient(node, FollowJointTrajectory, TRAJECTORY_ACTION)
+        probe = ActionClient(node, FollowJointTrajectory, in_cell(TRAJECTORY_ACTION))
         try:
             return probe.wait_for_server(timeout_sec=timeout_s)
         finally:
@@ -510,7 +518,7 @@ class ControlMsgsBackend(RosTopicBackend):
         super().__init__(node, config, callback_group)
         self._follow_type, self._tolerance_type = FollowJointTrajectory, JointTolerance
         self._trajectory_action = trajectory_action
-        self._follow = LockedActionClient(node, FollowJointTrajectory, trajectory_action, callback_group=callback_group)
+        self._follow = LockedActionClient(node, FollowJointTrajectory, in_cell(trajectory_action), callback_group=callback_group)
         self._goal_lock = threading.Lock()
         # The send future of the latest goal (a motion, a hold or a brake): what a stop cancels.
         self._latest = None

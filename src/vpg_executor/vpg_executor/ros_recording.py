@@ -16,6 +16,7 @@ import threading
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from vpg_perception.ros_helper_node import HelperNode
+from vpg_perception.ros_names import in_cell
 
 from .recorder import McapRecorder, qos_profiles_yaml
 
@@ -74,7 +75,10 @@ class TopicRecorder:
         """Subscribe every pending topic whose type the graph now knows."""
         known = dict(self.node.get_topic_names_and_types())
         for topic in list(self.pending):
-            types = known.get(topic)
+            # In a cell's namespace the topic is /cell_<k>/...; the bag keeps the documented name, so
+            # that offline training reads the bags of every cell alike.
+            resolved = self.node.resolve_topic_name(in_cell(topic))
+            types = known.get(resolved)
             if not types:
                 continue
             type_name = types[0]
@@ -83,14 +87,14 @@ class TopicRecorder:
                 self.node.get_logger().warning(f"not recording {topic}: type {type_name} is not importable")
                 self.pending.remove(topic)
                 continue
-            infos = self.node.get_publishers_info_by_topic(topic)
+            infos = self.node.get_publishers_info_by_topic(resolved)
             reliable = not infos or all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
             self.recorder.add_topic(topic, type_name, qos_profiles_yaml(reliable=reliable))
             qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT)
             self._subscriptions.append(self.node.create_subscription(
-                msg_class, topic, lambda data, t=topic: self.recorder.write(t, data), qos, raw=True))
+                msg_class, resolved, lambda data, t=topic: self.recorder.write(t, data), qos, raw=True))
             self.pending.remove(topic)
-            self.node.get_logger().info(f"recording {topic} ({type_name})")
+            self.node.get_logger().info(f"recording {resolved} ({type_name})")
 
     def write_action(self, action_msg) -> None:
         if self.record_actions:

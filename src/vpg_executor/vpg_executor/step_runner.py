@@ -29,6 +29,9 @@ from .step import InvalidRequest, PrimitiveRequest, StepResult, execute_step, va
 
 SHUTTING_DOWN = "executor_node is shutting down"
 PHASE_TOPIC = "/vpg/executor_phase"
+# How long a step waits for the heightmap its action was chosen on when the policy had a newer one
+# than this node yet (wall s): the same heightmap_node sends both, this copy is on its way.
+DECISION_HEIGHTMAP_WAIT_S = 1.0
 # At shutdown, how long the node keeps spinning after the running goal ended (its result must go out).
 RESULT_GRACE_S = 0.3
 
@@ -110,10 +113,18 @@ class StepRunner:
             self._heightmap_cv.notify_all()
 
     def heightmap_before(self, action: Action):
-        """The heightmap ``action`` was chosen on when it is still here (so the step is scored, and
-        learnt from, on what the policy saw), else the latest one (waiting for one if none came yet)."""
+        """The heightmap ``action`` was chosen on when it is here (so the step is scored, and learnt
+        from, on what the policy saw; it is waited for a moment when newer than any here yet: the
+        policy got it first), else the latest one (waiting for one if none came yet)."""
         chosen_on = stamp_to_ns(action.heightmap_stamp)
+        deadline = time.monotonic() + DECISION_HEIGHTMAP_WAIT_S
         with self._heightmap_cv:
+            while chosen_on > 0 and chosen_on not in self._recent:
+                newest = stamp_to_ns(self._latest().header.stamp) if self._recent else -1
+                remaining = deadline - time.monotonic()
+                if newest >= chosen_on or remaining <= 0 or self.stopping.is_set():
+                    break  # gone past it, or it is not coming: the latest instead
+                self._heightmap_cv.wait(timeout=min(remaining, 0.05))
             found = self._recent.get(chosen_on) if chosen_on > 0 else None
         return found if found is not None else self.wait_heightmap(-1, self.heightmap_timeout_s)
 

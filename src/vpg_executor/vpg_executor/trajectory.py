@@ -53,6 +53,20 @@ class PlannedTrajectory:
         return self.positions_rad[-1]
 
 
+
+def sample_times(duration_s: float, period_s: float) -> np.ndarray:
+    """0, period, 2 period, ... and ``duration_s`` itself, strictly increasing, at least 2 points.
+
+    A sample within a thousandth of a period of the end is left out: a duration a hair over a
+    multiple of the period (0.8000000001 s at 8 ms) otherwise gave two points with the same
+    nanosecond stamp, which the UR driver's controller rejects as "not strictly increasing"."""
+    duration_s = float(duration_s)
+    if duration_s <= 0.0:
+        return np.zeros(2)  # already there: the start and the end are the same state
+    inner = np.arange(int(math.ceil(duration_s / period_s)) + 1) * period_s
+    inner = inner[inner < duration_s - period_s * 1e-3]
+    return np.append(inner if inner.size else np.zeros(1), duration_s)
+
 def _limit_vector(values: Sequence[float], scale: float = 1.0) -> list[float]:
     return [float(v) * scale for v in values]
 
@@ -90,9 +104,7 @@ def plan_joint_motion(q_start: Sequence[float], q_goal: Sequence[float], limits:
         raise TrajectoryError(f"ruckig found no trajectory for {label or 'motion'} ({result}); "
                               "check the limits in the executor config")
     duration = trajectory.duration
-    n = max(2, int(math.ceil(duration / sample_period_s)) + 1)
-    times = np.minimum(np.arange(n) * sample_period_s, duration)
-    times[-1] = duration
+    times = sample_times(duration, sample_period_s)
     samples = [trajectory.at_time(float(t)) for t in times]
     positions = np.array([s[0] for s in samples])
     positions[-1] = q_goal
@@ -121,16 +133,14 @@ def plan_stop(q_now: Sequence[float], qd_now: Sequence[float], limits: MotionLim
     result = otg.calculate(inp, trajectory)
     duration = trajectory.duration if result in (Result.Working, Result.Finished) else 0.0
     duration = max(duration, 2 * sample_period_s)
-    n = int(math.ceil(duration / sample_period_s)) + 1
-    times = np.minimum(np.arange(n) * sample_period_s, duration)
-    times[-1] = duration
+    times = sample_times(duration, sample_period_s)
     if result in (Result.Working, Result.Finished) and trajectory.duration > 0:
         samples = [trajectory.at_time(float(min(t, trajectory.duration))) for t in times]
         positions = np.array([s_[0] for s_ in samples])
         velocities, accelerations = np.array([s_[1] for s_ in samples]), np.array([s_[2] for s_ in samples])
     else:
-        positions = np.tile(q_now, (n, 1))
-        velocities = accelerations = np.zeros((n, dofs))
+        positions = np.tile(q_now, (len(times), 1))
+        velocities = accelerations = np.zeros((len(times), dofs))
     bounds = np.asarray(limits.position_rad)
     positions = np.clip(positions, -bounds, bounds)
     return PlannedTrajectory(tuple(joint_names), times, positions, velocities, accelerations, label)
@@ -185,9 +195,7 @@ def plan_tool_line(kinematics: URKinematics, q_start: Sequence[float], p_end: Se
     for _ in range(6):
         profile = _profile_1d(length, v_cap, a_cap, j_cap)
         duration = profile.duration
-        n = max(2, int(math.ceil(duration / sample_period_s)) + 1)
-        times = np.minimum(np.arange(n) * sample_period_s, duration)
-        times[-1] = duration
+        times = sample_times(duration, sample_period_s)
         s = np.array([profile.at_time(float(t))[0][0] for t in times])
         positions = np.stack([np.interp(s, s_nodes, path[:, j]) for j in range(path.shape[1])], axis=1)
         positions[-1] = path[-1]

@@ -23,6 +23,7 @@ from .frame_pipeline import KINDS, SOURCES, FrameRejected, HeightmapPipeline
 from .frames import StaticTransform, camera_transform
 from .heightmap import kernel_available
 from .ros_conversions import camera_info_to_k, depth_image_to_m, heightmap_to_msg, image_to_numpy, stamp_to_ns
+from .ros_names import in_cell
 
 # The shared "/**" cell parameters the node uses; declared with the built-in sim cell values, so
 # the node runs with no arguments (the cell's parameter file gives the real ones).
@@ -36,6 +37,7 @@ NODE_DEFAULTS = {
     "camera_qos": "reliable",
 }
 CAMERA = "/camera/camera"
+HEIGHTMAP_PUBLISH_DEPTH = 4
 # Reliability of the camera subscriptions. reliable (the default) matches sim_node and
 # realsense2_camera's default (SYSTEM_DEFAULT: reliable) and loses nothing; best_effort also matches a
 # camera set to SENSOR_DATA, but drops what the transport drops (a burst of 250 small messages lost
@@ -71,15 +73,19 @@ class HeightmapNode(Node):
                  lambda msg: self.camera_info_callback(msg, "depth_info"))):
             events = SubscriptionEventCallbacks(
                 incompatible_qos=lambda event, topic=topic: self._incompatible_qos(topic, event))
-            self.create_subscription(msg_type, topic, callback, sensor_qos, event_callbacks=events)
+            self.create_subscription(msg_type, in_cell(topic), callback, sensor_qos, event_callbacks=events)
         # Late joiners (policy_node, viewers) get the newest heightmap at once.
-        latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+        # Depth 4, not 1: a reliable keep-last writer replaces a sample not yet acknowledged, so with
+        # depth 1 a reader more than 100 ms behind (a learner serving two cells on 2 cores) never got
+        # the heightmap a Transition names, and the transition was dropped. A late joiner gets the
+        # last four at once, oldest first (the newest is still the last it receives).
+        latest = QoSProfile(depth=HEIGHTMAP_PUBLISH_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.heightmap_pub = self.create_publisher(Heightmap, "/vpg/heightmap", latest)
-        self.color_pub = self.create_publisher(Image, "/vpg/heightmap/color", 5)
-        self.height_pub = self.create_publisher(Image, "/vpg/heightmap/height", 5)
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.tf_static_pub = self.create_publisher(TFMessage, "/tf_static", TF_STATIC_QOS)
+        self.heightmap_pub = self.create_publisher(Heightmap, "vpg/heightmap", latest)
+        self.color_pub = self.create_publisher(Image, "vpg/heightmap/color", 5)
+        self.height_pub = self.create_publisher(Image, "vpg/heightmap/height", 5)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
+        self.tf_static_pub = self.create_publisher(TFMessage, "tf_static", TF_STATIC_QOS)
         self._publish_camera_transform()
         self.create_timer(self.get_parameter("diagnostics_period_s").value, self.diagnostics_callback)
         self._rejected_at_last_report = 0

@@ -44,8 +44,9 @@ class HelperNode:
         self._clock_source = TimeSource(node=self.node)
         self._clock_source.ros_time_is_active = True
         self._clock_source.attach_clock(owner.get_clock())
+        clock_topic = owner.resolve_topic_name(CLOCK_TOPIC)  # /cell_<k>/clock in a cell (-r /clock:=clock)
         for subscription in list(owner.subscriptions):
-            if subscription.topic_name == CLOCK_TOPIC:
+            if subscription.topic_name == clock_topic:
                 owner.destroy_subscription(subscription)
 
     def start(self) -> "HelperNode":

@@ -65,6 +65,9 @@ def _replay_to_tensors(replay: ReplayBuffer) -> dict[str, Any]:
                                int(e.change_detected)] for e in entries], dtype=torch.int64).reshape(-1, 8),
         "floats": torch.tensor([[e.reward, e.label, e.surprise] for e in entries], dtype=torch.float64).reshape(-1, 3),
         "next_id": replay._next_id,
+        # Which cell each sample came from and the weights version that chose it (a fleet's replay).
+        "cells": [e.cell for e in entries],
+        "weights_versions": torch.tensor([e.weights_version for e in entries], dtype=torch.int64),
     }
 
 
@@ -74,10 +77,14 @@ def _replay_from_tensors(data: dict[str, Any]) -> ReplayBuffer:
         replay.colors[frame] = data["colors"][k].numpy().copy()
         replay.heights[frame] = data["heights"][k].numpy().copy()
         replay._refs[frame] = 0
-    for ints, floats in zip(data["ints"].tolist(), data["floats"].tolist()):
+    count = len(data["ints"])
+    # Checkpoints written before cells were recorded have neither list: one unnamed cell, version unknown.
+    cells = list(data.get("cells", [""] * count))
+    versions = data["weights_versions"].tolist() if "weights_versions" in data else [-1] * count
+    for ints, floats, cell, version in zip(data["ints"].tolist(), data["floats"].tolist(), cells, versions):
         frame, next_frame, primitive, row, col, rotation, success, change = ints
         replay.entries.append(ReplayEntry(frame, next_frame, primitive, row, col, rotation, floats[0], bool(success),
-                                          bool(change), floats[1], floats[2]))
+                                          bool(change), floats[1], floats[2], str(cell), int(version)))
         replay._refs[frame] += 1
         replay._refs[next_frame] += 1
     replay._next_id = int(data["next_id"])

@@ -1,7 +1,12 @@
 """What policy_node does, without ROS: keep recent heightmaps by stamp, choose actions on the
 latest one, rebuild training samples from the stamps a Transition message carries, learn, save
 and reset weights. Thread-safe: the node serves requests on one thread and trains on another, so
-every use of the network holds ``self.lock``.
+every use of the network holds ``self.lock``; the heightmap stores have a lock of their own, so
+that a heightmap arriving is never held behind a decision or a training step.
+
+One learner may serve several cells (``vpg launch sim --cells N``): each cell's heightmaps are kept
+apart (``cell``, "" for a graph of one cell), the network and the replay are shared, and every
+sample remembers its cell and the weights version (the training iteration) that chose it.
 """
 from __future__ import annotations
 
@@ -27,6 +32,8 @@ from .trainer import Trainer
 
 LOG = logging.getLogger(__name__)
 LATEST_CHECKPOINT = "latest.pt"
+# Decision heightmaps kept per cell for the transitions that come back after their primitive.
+DECISIONS_KEPT = 8
 
 
 class PolicyUnavailable(RuntimeError):
@@ -51,10 +58,48 @@ class Decision:
     q_maps: dict[int, np.ndarray]
     heightmap: StoredHeightmap
     inference_ms: float
+    weights_version: int = 0  # the training iteration of the weights that chose it
 
 
-# Decision heightmaps kept for the transitions that come back after their primitive.
-DECISIONS_KEPT = 8
+class CellHeightmaps:
+    """One cell's recent heightmaps by stamp (a ring of ``buffer_size``), and those of its last few
+    decisions with the weights version that decided on each."""
+
+    def __init__(self, buffer_size: int):
+        self.buffer_size = buffer_size
+        self.recent: "collections.OrderedDict[int, StoredHeightmap]" = collections.OrderedDict()
+        # Kept past the ring: a primitive takes seconds, so by the time its Transition (whose before
+        # stamp is the decision's heightmap) comes back, a camera at 10 Hz has pushed that heightmap
+        # out of a 16-frame ring.
+        self.decided: "collections.OrderedDict[int, tuple[StoredHeightmap, int]]" = collections.OrderedDict()
+
+    def add(self, stored: StoredHeightmap) -> None:
+        self.recent.pop(stored.stamp_ns, None)
+        self.recent[stored.stamp_ns] = stored
+        while len(self.recent) > self.buffer_size:
+            self.recent.popitem(last=False)
+
+    def latest(self) -> Optional[StoredHeightmap]:
+        return next(reversed(self.recent.values()), None)
+
+    def remember_decision(self, heightmap: StoredHeightmap, weights_version: int) -> None:
+        self.decided.pop(heightmap.stamp_ns, None)
+        self.decided[heightmap.stamp_ns] = (heightmap, weights_version)
+        while len(self.decided) > DECISIONS_KEPT:
+            self.decided.popitem(last=False)
+
+    def find(self, stamp_ns: int) -> Optional[StoredHeightmap]:
+        found = self.recent.get(int(stamp_ns))
+        if found is None and int(stamp_ns) in self.decided:
+            found = self.decided[int(stamp_ns)][0]
+        return found
+
+    def version_of_decision(self, stamp_ns: int) -> int:
+        """The weights version that decided on heightmap ``stamp_ns``; -1 when unknown (a decision
+        made elsewhere, or too long ago)."""
+        return self.decided[int(stamp_ns)][1] if int(stamp_ns) in self.decided else -1
+
+
 
 
 class PolicyCore:
@@ -69,15 +114,15 @@ class PolicyCore:
         self.size = heightmap_size_px
         self.trainer = Trainer(config, heightmap_size_px=heightmap_size_px)
         self.lock = threading.Lock()
+        # The stores' own lock: with the camera at 10 Hz, a heightmap callback that waited behind a
+        # decision and a training step (0.7 s on a loaded 2-core machine) lost the frame a Transition
+        # names as "after" to newer ones (3 of 4 transitions of a 2-cell run dropped).
+        self.store_lock = threading.Lock()
         # Notified on each new heightmap: a Transition can arrive before its "after" heightmap
         # (two topics, no order between them).
-        self.heightmap_arrived = threading.Condition(self.lock)
-        self.heightmaps: "collections.OrderedDict[int, StoredHeightmap]" = collections.OrderedDict()
-        # The heightmaps of the last few decisions, kept past the ring above: a primitive takes
-        # seconds, so by the time its Transition (whose before stamp is the decision's heightmap)
-        # comes back, a camera at 10 Hz has pushed that heightmap out of a 16-frame ring.
-        self.decided: "collections.OrderedDict[int, StoredHeightmap]" = collections.OrderedDict()
+        self.heightmap_arrived = threading.Condition(self.store_lock)
         self.buffer_size = max(2, buffer_size)
+        self.cells: dict[str, CellHeightmaps] = {}
         self.weights_path = weights_path
         self.checkpoint_dir = pathlib.Path(checkpoint_dir) if checkpoint_dir else None
         self.rng = np.random.default_rng(config.seed + 1)
@@ -96,9 +141,16 @@ class PolicyCore:
         return JawGeometry(c.jaw_opening_m, c.jaw_pad_width_m, c.jaw_grasp_depth_m,
                            colour_tolerance=c.jaw_colour_tolerance)
 
+    def _cell(self, cell: str) -> CellHeightmaps:
+        """The store of ``cell`` (call with ``self.store_lock`` held)."""
+        store = self.cells.get(cell)
+        if store is None:
+            store = self.cells[cell] = CellHeightmaps(self.buffer_size)
+        return store
+
     def add_heightmap(self, stamp_ns: int, color: np.ndarray, height: np.ndarray, workspace, resolution_m: float,
-                      received_s: Optional[float] = None) -> None:
-        """Keep a heightmap (HxWx3 uint8, HxW float32 m); raises ValueError for a wrong size."""
+                      received_s: Optional[float] = None, cell: str = "") -> None:
+        """Keep a heightmap (HxWx3 uint8, HxW float32 m) of ``cell``; raises ValueError for a wrong size."""
         if color.shape != (self.size, self.size, 3) or height.shape != (self.size, self.size):
             raise ValueError(f"policy expects {self.size}x{self.size} heightmaps, got colour {color.shape} and "
                              f"height {height.shape}")
@@ -106,32 +158,30 @@ class PolicyCore:
             height = np.nan_to_num(height, nan=0.0, posinf=0.0, neginf=0.0)
         stored = StoredHeightmap(int(stamp_ns), color, height.astype(np.float32, copy=False), workspace,
                                  float(resolution_m), time.monotonic() if received_s is None else received_s)
-        with self.lock:
-            self.heightmaps.pop(stored.stamp_ns, None)
-            self.heightmaps[stored.stamp_ns] = stored
-            while len(self.heightmaps) > self.buffer_size:
-                self.heightmaps.popitem(last=False)
+        with self.store_lock:
+            self._cell(cell).add(stored)
             self.heightmap_arrived.notify_all()
 
-    def latest(self) -> Optional[StoredHeightmap]:
-        with self.lock:
-            return next(reversed(self.heightmaps.values()), None)
+    def latest(self, cell: str = "") -> Optional[StoredHeightmap]:
+        with self.store_lock:
+            return self._cell(cell).latest()
 
-    def decide(self, explore: bool, allowed: Iterable[int], max_age_s: float) -> Decision:
-        """Choose an action on the latest heightmap; raises PolicyUnavailable with the reason."""
+    def decide(self, explore: bool, allowed: Iterable[int], max_age_s: float, cell: str = "") -> Decision:
+        """Choose an action on ``cell``'s latest heightmap; raises PolicyUnavailable with the reason."""
         allowed = [int(p) for p in allowed]
         bad = [p for p in allowed if p not in (0, 1)]
         if bad:
             raise PolicyUnavailable(f"allowed_primitives may hold only 0 (PUSH) and 1 (GRASP), got {bad}")
         if allowed and not set(allowed) & set(self.config.primitives):
             raise PolicyUnavailable(f"method {self.config.method} has no network for primitives {allowed}")
-        heightmap = self.latest()
+        heightmap = self.latest(cell)
+        where = f"/{cell}/vpg/heightmap" if cell else "/vpg/heightmap"
         if heightmap is None:
-            raise PolicyUnavailable("no heightmap received yet on /vpg/heightmap")
+            raise PolicyUnavailable(f"no heightmap received yet on {where}")
         age_s = time.monotonic() - heightmap.received_s
         if max_age_s > 0 and age_s > max_age_s:
-            raise PolicyUnavailable(f"latest heightmap is {age_s:.1f} s old (max_heightmap_age_s {max_age_s}); "
-                                    "is heightmap_node running?")
+            raise PolicyUnavailable(f"latest heightmap on {where} is {age_s:.1f} s old (max_heightmap_age_s "
+                                    f"{max_age_s}); is heightmap_node running?")
         mask = None
         if self.config.use_object_mask:
             dilation_px = int(round(self.config.mask_dilation_m / heightmap.resolution_m))
@@ -147,34 +197,43 @@ class PolicyCore:
             choice = select_action(q_maps, heightmap.height, heightmap.workspace, heightmap.resolution_m,
                                    allowed, epsilon, self.rng, mask, primitive_masks, self.jaw,
                                    color_hm=heightmap.color)
-        with self.lock:
-            self.decided.pop(heightmap.stamp_ns, None)
-            self.decided[heightmap.stamp_ns] = heightmap
-            while len(self.decided) > DECISIONS_KEPT:
-                self.decided.popitem(last=False)
-        return Decision(choice, q_maps, heightmap, inference_ms)
+            version = self.trainer.iteration
+        with self.store_lock:
+            self._cell(cell).remember_decision(heightmap, version)
+        return Decision(choice, q_maps, heightmap, inference_ms, version)
 
     def transition_from_stamps(self, before_ns: int, after_ns: int, primitive: int, row: int, col: int,
                                rotation: int, reward: float, grasp_success: bool,
-                               change_detected: bool, wait_s: float = 0.0) -> Transition:
-        """Rebuild a training sample from buffered heightmaps, waiting up to ``wait_s`` for one that
-        has not arrived yet; raises KeyError naming a missing stamp."""
+                               change_detected: bool, wait_s: float = 0.0, cell: str = "",
+                               decided_on_ns: int = 0) -> Transition:
+        """Rebuild a training sample of ``cell`` from buffered heightmaps, waiting up to ``wait_s`` for
+        one that has not arrived yet; raises KeyError naming a missing stamp. The sample carries its
+        cell and the weights version that decided on its before heightmap (-1 when not known here).
+
+        ``decided_on_ns``: the heightmap the action was chosen on (Action.heightmap_stamp). When the
+        executor missed that frame it sends its own latest as "before", which this ring has long
+        dropped once the transition comes, seconds later; the decision's heightmap shows the same
+        scene (nothing moves between a decision and its motion), so it stands in."""
         deadline = time.monotonic() + wait_s
         with self.heightmap_arrived:
             while True:
-                before = self.heightmaps.get(int(before_ns)) or self.decided.get(int(before_ns))
-                after = self.heightmaps.get(int(after_ns)) or self.decided.get(int(after_ns))
+                store = self._cell(cell)
+                before, after = store.find(before_ns), store.find(after_ns)
+                if before is None and decided_on_ns > 0 and store.version_of_decision(decided_on_ns) >= 0:
+                    before_ns, before = int(decided_on_ns), store.find(decided_on_ns)
                 remaining = deadline - time.monotonic()
                 if (before is not None and after is not None) or remaining <= 0:
                     break
                 self.heightmap_arrived.wait(timeout=min(remaining, 0.1))
+            version = store.version_of_decision(before_ns)
         for name, stamp, found in (("before", before_ns, before), ("after", after_ns, after)):
             if found is None:
-                raise KeyError(f"no buffered heightmap with the {name} stamp {stamp} ns (buffer holds the last "
-                               f"{self.buffer_size} and those of the last {DECISIONS_KEPT} decisions); the "
-                               "transition is dropped")
+                raise KeyError(f"no buffered heightmap{f' of {cell}' if cell else ''} with the {name} stamp {stamp} "
+                               f"ns (buffer holds the last {self.buffer_size} and those of the last "
+                               f"{DECISIONS_KEPT} decisions); the transition is dropped")
         transition = Transition(before.color, before.height, int(primitive), int(row), int(col), int(rotation),
-                                float(reward), bool(grasp_success), bool(change_detected), after.color, after.height)
+                                float(reward), bool(grasp_success), bool(change_detected), after.color, after.height,
+                                cell=cell, weights_version=version)
         transition.validate(self.config.num_rotations)
         return transition
 

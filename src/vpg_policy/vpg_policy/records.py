@@ -36,6 +36,10 @@ class Transition:
     change_detected: bool
     next_color_hm: np.ndarray
     next_height_hm: np.ndarray
+    # Which cell it came from ("" in a graph of one cell) and the weights version (training
+    # iteration) that chose the action, -1 when not known: a fleet's replay says whose sample is whose.
+    cell: str = ""
+    weights_version: int = -1
 
     def validate(self, num_rotations: int) -> None:
         """Raise ValueError naming the first field that is out of range or the wrong shape."""

@@ -38,6 +38,8 @@ class ReplayEntry:
     change_detected: bool
     label: float = 0.0
     surprise: float = 0.0
+    cell: str = ""  # the cell it came from ("" in a graph of one cell)
+    weights_version: int = -1  # the training iteration whose weights chose it; -1 unknown
 
 
 class ReplayBuffer:
@@ -85,7 +87,8 @@ class ReplayBuffer:
         self.entries.append(ReplayEntry(frame, next_frame, int(transition.primitive), int(transition.row),
                                         int(transition.col), int(transition.rotation), float(transition.reward),
                                         bool(transition.grasp_success), bool(transition.change_detected),
-                                        float(label), float(surprise)))
+                                        float(label), float(surprise), str(transition.cell),
+                                        int(transition.weights_version)))
         while len(self.entries) > self.capacity:
             old = self.entries.pop(0)
             self._release(old.frame)
@@ -97,7 +100,15 @@ class ReplayBuffer:
         e = self.entries[index]
         return Transition(self.colors[e.frame], self.heights[e.frame].astype(np.float32), e.primitive, e.row,
                           e.col, e.rotation, e.reward, e.grasp_success, e.change_detected,
-                          self.colors[e.next_frame], self.heights[e.next_frame].astype(np.float32))
+                          self.colors[e.next_frame], self.heights[e.next_frame].astype(np.float32), e.cell,
+                          e.weights_version)
+
+    def cell_counts(self) -> dict[str, int]:
+        """{cell: samples of it in the buffer}."""
+        counts: dict[str, int] = {}
+        for e in self.entries:
+            counts[e.cell] = counts.get(e.cell, 0) + 1
+        return counts
 
     def update(self, index: int, label: float, surprise: float) -> None:
         self.entries[index].label = float(label)

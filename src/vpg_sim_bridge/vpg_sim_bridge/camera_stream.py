@@ -15,6 +15,7 @@ from vpg_perception.ros_conversions import numpy_to_image
 from vpg_sim_bridge import ros_messages as conv
 from vpg_sim_bridge.camera import RenderSettings, depth_to_millimetres
 from vpg_sim_bridge.renderer import RenderProcess, VisualSnapshot
+from vpg_perception.ros_names import in_cell
 
 CAMERA = "/camera/camera"
 
@@ -30,10 +31,10 @@ class CameraStream:
         self._camera = camera
         self._render_always = render_always
         qos = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
-        self.color_pub = node.create_publisher(Image, f"{CAMERA}/color/image_raw", qos)
-        self.color_info_pub = node.create_publisher(CameraInfo, f"{CAMERA}/color/camera_info", qos)
-        self.depth_pub = node.create_publisher(Image, f"{CAMERA}/aligned_depth_to_color/image_raw", qos)
-        self.depth_info_pub = node.create_publisher(CameraInfo, f"{CAMERA}/aligned_depth_to_color/camera_info", qos)
+        self.color_pub = node.create_publisher(Image, f"{in_cell(CAMERA)}/color/image_raw", qos)
+        self.color_info_pub = node.create_publisher(CameraInfo, f"{in_cell(CAMERA)}/color/camera_info", qos)
+        self.depth_pub = node.create_publisher(Image, f"{in_cell(CAMERA)}/aligned_depth_to_color/image_raw", qos)
+        self.depth_info_pub = node.create_publisher(CameraInfo, f"{in_cell(CAMERA)}/aligned_depth_to_color/camera_info", qos)
         self.published = 0
         self.skipped = 0
         self._process = RenderProcess(camera, settings)

@@ -25,6 +25,7 @@ from vpg_perception.ros_helper_node import HelperNode
 from vpg_sim_bridge import follow_joint_trajectory as fjt
 from vpg_sim_bridge import ros_messages as conv
 from vpg_sim_bridge.trajectory_follower import TrajectoryRejected, make_trajectory
+from vpg_perception.ros_names import in_cell
 
 CONTROLLER_NODE = "scaled_joint_trajectory_controller"
 ACTION_NAME = f"/{CONTROLLER_NODE}/follow_joint_trajectory"
@@ -75,7 +76,7 @@ class FollowJointTrajectoryServer:
         self._helper = HelperNode(CONTROLLER_NODE, context, threads=4)
         self.node = self._helper.node
         group = ReentrantCallbackGroup()
-        self._server = ActionServer(self.node, FollowJointTrajectory, ACTION_NAME, self._execute,
+        self._server = ActionServer(self.node, FollowJointTrajectory, in_cell(ACTION_NAME), self._execute,
                                     goal_callback=self._goal_callback, cancel_callback=self._cancel_callback,
                                     callback_group=group)
         self._helper.start()

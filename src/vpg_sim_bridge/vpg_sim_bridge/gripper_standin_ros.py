@@ -21,6 +21,7 @@ from vpg_perception.ros_helper_node import HelperNode
 
 from vpg_sim_bridge import gripper_standin as rules
 from vpg_sim_bridge import ros_messages as conv
+from vpg_perception.ros_names import in_cell
 
 # SensorDataQoS, keep last 1: the official driver's GripperState publisher.
 STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=qos_profile_sensor_data.reliability,
@@ -49,26 +50,26 @@ class GripperDriverStandIn:
         self._active: _Goal | None = None
         self._last: tuple[float, float] | None = None
         if rules.serves_topic(self.interface):
-            self._finger_pub = node.create_publisher(JointState, rules.TOPIC_STATES, 10)
-            node.create_subscription(Float64MultiArray, rules.TOPIC_COMMANDS, self._topic_command, 10)
+            self._finger_pub = node.create_publisher(JointState, in_cell(rules.TOPIC_STATES), 10)
+            node.create_subscription(Float64MultiArray, in_cell(rules.TOPIC_COMMANDS), self._topic_command, 10)
         if rules.serves_action(self.interface):
             self._serve_action(node)
 
     def _serve_action(self, node) -> None:
         from control_msgs.action import ParallelGripperCommand
         self._result_type = ParallelGripperCommand.Result
-        self._joint_pub = node.create_publisher(JointState, rules.ACTION_STATES, qos_profile_sensor_data)
+        self._joint_pub = node.create_publisher(JointState, in_cell(rules.ACTION_STATES), qos_profile_sensor_data)
         try:
             from onrobot_gripper_msgs.msg import GripperState
         except ImportError as error:
             self._log.warning(f"onrobot_gripper_msgs is not installed ({error}): no {rules.STATE_TOPIC}")
         else:
             self._state_type = GripperState
-            self._state_pub = node.create_publisher(GripperState, rules.STATE_TOPIC, STATE_QOS)
+            self._state_pub = node.create_publisher(GripperState, in_cell(rules.STATE_TOPIC), STATE_QOS)
         # Threads for a waiting execute callback (a running goal and its preemptor) and the goal and
         # cancel callbacks besides.
         self._action_helper = HelperNode(rules.ACTION_CONTROLLER_NODE, node.context, threads=3)
-        self._server = ActionServer(self._action_helper.node, ParallelGripperCommand, rules.ACTION_NAME, self._execute,
+        self._server = ActionServer(self._action_helper.node, ParallelGripperCommand, in_cell(rules.ACTION_NAME), self._execute,
                                     goal_callback=self._goal_callback, cancel_callback=self._cancel_callback,
                                     callback_group=ReentrantCallbackGroup())
         self._action_helper.start()

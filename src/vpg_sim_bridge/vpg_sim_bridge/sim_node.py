@@ -70,6 +70,7 @@ from vpg_sim_bridge.sim_runner import RunnerSettings, SimRunner
 from vpg_sim_bridge.test_cases import shipped_test_case_roots
 from vpg_sim_bridge.trajectory_follower import make_trajectory
 from vpg_sim_bridge.ur_driver_standin import PARAMETERS as STANDIN_PARAMETERS, UrDriverStandIn
+from vpg_perception.ros_names import in_cell
 
 STANDIN_RUNTIME = {name for name, (_, _, runtime) in STANDIN_PARAMETERS.items() if runtime}
 
@@ -192,18 +193,18 @@ class SimNode(Node):
             value["camera_rate_hz"], value["scene_state_rate_hz"], value["wrench_rate_hz"]))
         self.commands: queue.SimpleQueue = queue.SimpleQueue()
         self.clock_pub = None if self.wall_stamps else self.create_publisher(Clock, "/clock", 10)
-        self.joint_pub = self.create_publisher(JointState, "/joint_states", 10)
-        self.scene_pub = self.create_publisher(SceneState, "/sim/scene_state", 10)
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.wrench_pub = self.create_publisher(WrenchStamped, WRENCH_TOPIC, WRENCH_QOS)
-        self.contacts_pub = self.create_publisher(ContactState, CONTACTS_TOPIC, CONTACTS_QOS)
+        self.joint_pub = self.create_publisher(JointState, "joint_states", 10)
+        self.scene_pub = self.create_publisher(SceneState, "sim/scene_state", 10)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
+        self.wrench_pub = self.create_publisher(WrenchStamped, in_cell(WRENCH_TOPIC), WRENCH_QOS)
+        self.contacts_pub = self.create_publisher(ContactState, in_cell(CONTACTS_TOPIC), CONTACTS_QOS)
         self.camera = CameraStream(self, self.cell.camera, self.cell.render_settings,
                                    bool(value["render_without_subscribers"]), frame_id=shared["camera_frame"])
-        self.create_subscription(JointTrajectory, "/scaled_joint_trajectory_controller/joint_trajectory",
+        self.create_subscription(JointTrajectory, "scaled_joint_trajectory_controller/joint_trajectory",
                                  self.trajectory_callback, 10)
         # The OnRobot driver interfaces that gripper_interface names (gripper_standin).
         self.gripper_driver = GripperDriverStandIn(self, self.cell, self.commands)
-        self.create_service(ResetScene, "/sim/reset", self.reset_callback)
+        self.create_service(ResetScene, "sim/reset", self.reset_callback)
         self.ur = UrDriverStandIn(self, self.cell)
         self.follow_joint_trajectory = FollowJointTrajectoryServer(self.context, self.cell, self.ur, self.commands,
                                                                    self.get_logger().get_child("follow_joint_trajectory"))

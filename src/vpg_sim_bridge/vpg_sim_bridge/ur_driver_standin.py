@@ -19,6 +19,7 @@ from ur_dashboard_msgs.msg import RobotMode, SafetyMode
 
 from vpg_perception import ur_driver_interface as ur
 from vpg_sim_bridge import ur_driver_state as state
+from vpg_perception.ros_names import in_cell
 
 # name: (default, description, settable at run time). Mirrored in config/sim_cell.yaml's sim_node
 # section; the run-time ones are test hooks (what the pendant, a safeguard or an e-stop would do),
@@ -65,17 +66,17 @@ class UrDriverStandIn:
         self._seen_deactivations = self._seen_halts = 0
         self._published: state.Status | None = None
         self._logged_event = ""
-        self.program_running_pub = node.create_publisher(Bool, ur.PROGRAM_RUNNING_TOPIC, ur.LATCHED_STATUS_QOS)
-        self.robot_mode_pub = node.create_publisher(RobotMode, ur.ROBOT_MODE_TOPIC, ur.LATCHED_STATUS_QOS)
-        self.safety_mode_pub = node.create_publisher(SafetyMode, ur.SAFETY_MODE_TOPIC, ur.LATCHED_STATUS_QOS)
-        self.speed_scaling_pub = node.create_publisher(Float64, ur.SPEED_SCALING_TOPIC, ur.SPEED_SCALING_QOS)
+        self.program_running_pub = node.create_publisher(Bool, in_cell(ur.PROGRAM_RUNNING_TOPIC), ur.LATCHED_STATUS_QOS)
+        self.robot_mode_pub = node.create_publisher(RobotMode, in_cell(ur.ROBOT_MODE_TOPIC), ur.LATCHED_STATUS_QOS)
+        self.safety_mode_pub = node.create_publisher(SafetyMode, in_cell(ur.SAFETY_MODE_TOPIC), ur.LATCHED_STATUS_QOS)
+        self.speed_scaling_pub = node.create_publisher(Float64, in_cell(ur.SPEED_SCALING_TOPIC), ur.SPEED_SCALING_QOS)
         d = self.driver
         for service, command in ((ur.DASHBOARD_PLAY, d.play), (ur.DASHBOARD_PAUSE, d.pause), (ur.DASHBOARD_STOP, d.stop),
                                  (ur.DASHBOARD_UNLOCK_PROTECTIVE_STOP,
                                   lambda: d.unlock_protective_stop(self._cell.sim_time_s)),
                                  (ur.DASHBOARD_POWER_ON, d.power_on), (ur.DASHBOARD_POWER_OFF, d.power_off),
                                  (ur.DASHBOARD_BRAKE_RELEASE, d.brake_release)):
-            node.create_service(Trigger, service, lambda request, response, c=command, s=service:
+            node.create_service(Trigger, in_cell(service), lambda request, response, c=command, s=service:
                                 self.dashboard_callback(s, c, response))
         node.get_logger().info(
             f"UR driver stand-in: program {d.program_state}, robot mode {ur.robot_mode_name(d.robot_mode)}, "

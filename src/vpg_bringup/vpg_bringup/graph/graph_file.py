@@ -12,6 +12,8 @@ A graph file reads::
         args: []                       # extra command-line arguments (optional)
         restart: false                 # restart when it dies (optional; default: stop the graph)
         max_restarts: 3                # (optional)
+        shared: false                  # with `vpg launch --cells N`: one for all cells (the learner),
+                                       # not one per cell under /cell_<k> (optional)
 
 Paths of parameter files are resolved against the config folder that holds the graph's folder.
 """
@@ -36,6 +38,7 @@ class NodeSpec:
     args: tuple[str, ...] = ()
     restart: bool = False
     max_restarts: int = 3
+    shared: bool = False
 
 
 @dataclasses.dataclass(frozen=True)
@@ -112,4 +115,5 @@ def _parse_node(entry: Any, index: int, path: pathlib.Path, config_dir: pathlib.
         args=tuple(str(a) for a in entry.get("args") or []),
         restart=bool(entry.get("restart", False)),
         max_restarts=int(entry.get("max_restarts", 3)),
+        shared=bool(entry.get("shared", False)),
     )

@@ -25,11 +25,17 @@ def _interrupt(signum, _frame) -> None:
 @contextlib.contextmanager
 def launched_graph(graph: str = "sim", params: list[str] | None = None, record: str | None = None,
                    log_stream: TextIO | None = None, domain_id: int | None = None,
-                   nodes: str | None = None) -> Iterator[subprocess.Popen]:
+                   nodes: str | None = None, cells: int = 0, discovery_server_port: int | None = None,
+                   transport: str | None = None) -> Iterator[subprocess.Popen]:
     """Runs ``vpg launch GRAPH`` on a private ROS domain (also set for this process) until the block ends.
 
     Node output goes to ``log_stream`` (default: discarded) so progress lines stay readable.
-    ``nodes``: a comma-separated subset of the graph's nodes (`vpg launch --nodes`).
+    ``nodes``: a comma-separated subset of the graph's nodes (`vpg launch --nodes`); ``cells`` > 0:
+    that many cells under /cell_<k> with one learner (`vpg launch --cells`).
+    ``discovery_server_port``: the launcher runs a Fast DDS discovery server there and this process
+    uses it too (ROS_DISCOVERY_SERVER), for the rest of its life: Fast DDS reads the variable once per
+    process, so a process that used a server cannot go back to multicast discovery.
+    ``transport``: `vpg launch --transport`.
     """
     domain = domain_id if domain_id is not None else random.randint(120, 219)
     os.environ["ROS_DOMAIN_ID"] = str(domain)
@@ -41,6 +47,13 @@ def launched_graph(graph: str = "sim", params: list[str] | None = None, record: 
         argv += ["--record", record]
     if nodes:
         argv += ["--nodes", nodes]
+    if cells:
+        argv += ["--cells", str(cells)]
+    if transport:
+        argv += ["--transport", transport]
+    if discovery_server_port is not None:
+        argv += ["--start-discovery-server", str(discovery_server_port)]
+        os.environ["ROS_DISCOVERY_SERVER"] = f"127.0.0.1:{discovery_server_port}"
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             stdin=subprocess.DEVNULL, start_new_session=True, errors="replace",
                             preexec_fn=die_with_parent)

@@ -3,6 +3,10 @@
 Each child runs in its own process group (so a stop reaches the processes it spawns too) and
 gets ``PR_SET_PDEATHSIG`` on Linux, so even a SIGKILLed launcher leaves no orphan nodes.
 Stop order: SIGINT to every group, then SIGKILL to whatever is left after the grace period.
+
+Children may belong to a cell (``ChildSpec.cell``, a fleet of ``vpg launch --cells N``): a cell's node
+that dies for good takes only its cell down (its other nodes are stopped), and the graph goes on
+while a cell is left; a node of no cell (the shared learner) that dies stops the graph.
 """
 from __future__ import annotations
 
@@ -37,6 +41,7 @@ class ChildSpec:
     env: dict[str, str]
     restart: bool = False
     max_restarts: int = 3
+    cell: str = ""  # the fleet cell it belongs to; "" for a node of the whole graph
 
 
 @dataclasses.dataclass
@@ -62,6 +67,7 @@ class ProcessSupervisor:
         self._write_lock = threading.Lock()
         self._stopping = threading.Event()
         self._width = max((len(name) for name in self.specs), default=4)
+        self.cells_out: dict[str, str] = {}  # cell -> why it was taken down
 
     def emit(self, name: str, line: str) -> None:
         with self._write_lock:
@@ -96,20 +102,42 @@ class ProcessSupervisor:
         """Block until ``should_stop()`` or a child dies for good; the fatal exit, or None."""
         while not should_stop():
             for name, proc in list(self.procs.items()):
+                spec = self.specs[name]
+                if spec.cell in self.cells_out:
+                    continue
                 code = proc.poll()
                 if code is None:
                     continue
                 death = ChildExit(name, code)
-                spec = self.specs[name]
                 if spec.restart and self.restarts[name] < spec.max_restarts:
                     self.restarts[name] += 1
                     self.emit(name, f"{death.describe()}; restarting ({self.restarts[name]}/{spec.max_restarts})")
                     self._start(name)
                     continue
                 self.emit(name, death.describe())
+                live_cells = {s.cell for s in self.specs.values() if s.cell and s.cell not in self.cells_out}
+                if spec.cell and live_cells - {spec.cell}:
+                    self._take_cell_down(spec.cell, death)
+                    continue
                 return death
             time.sleep(poll_s)
         return None
+
+    def _take_cell_down(self, cell: str, death: ChildExit) -> None:
+        """Stop the rest of ``cell`` (SIGINT, SIGKILL after the grace period); the graph goes on."""
+        self.cells_out[cell] = death.describe()
+        members = [n for n, s in self.specs.items() if s.cell == cell and self.procs[n].poll() is None]
+        self.emit(cell, f"cell {cell} is out ({death.describe()}): stopping {', '.join(members) or 'nothing'}; "
+                        "the learner and the other cells go on")
+        for name in members:
+            _signal_group(self.procs[name], signal.SIGINT)
+        deadline = time.monotonic() + self.grace_s
+        for name in members:
+            try:
+                self.procs[name].wait(timeout=max(0.05, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                _signal_group(self.procs[name], signal.SIGKILL)
+                self.procs[name].wait()
 
     def stop_all(self) -> dict[str, int]:
         """SIGINT every child group, SIGKILL what is left after the grace period; exit codes by name."""
