@@ -147,6 +147,20 @@ def call_idempotent(node, client, request, timeout_s=60.0, resend_after_s=20.0):
             raise TimeoutError(f"no answer within {timeout_s} s")
 
 
+def send_goal_idempotent(node, client, goal, feedback_callback=None, timeout_s=60.0, resend_after_s=15.0):
+    """``call_idempotent`` for an action whose goal may safely run twice (an echo server's): the
+    goal request is a service call, and its answer can be dropped the same way."""
+    deadline = time.monotonic() + timeout_s
+    futures = []
+    while True:
+        futures.append(client.send_goal_async(goal, feedback_callback=feedback_callback))
+        if spin_until(node, lambda: any(f.done() for f in futures),
+                      min(resend_after_s, max(deadline - time.monotonic(), 0.1))):
+            return next(f for f in futures if f.done()).result()
+        if time.monotonic() >= deadline:
+            raise TimeoutError(f"no goal answer within {timeout_s} s")
+
+
 def node_parameters(rclpy_node, node_name, names):
     """The values of ``names`` as ``node_name`` holds them (its parameter services, over DDS)."""
     from rclpy.parameter import parameter_value_to_python

@@ -5,7 +5,7 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import spin_until, wait_for_future
+from conftest import send_goal_idempotent, spin_until, wait_for_future
 
 pytestmark = pytest.mark.ros
 
@@ -59,14 +59,17 @@ def test_execute_action_round_trip_with_feedback(echo_server, rclpy_node):
     goal = ExecutePrimitive.Goal()
     goal.action.primitive = Action.GRASP
     goal.action.pixel_row = 117
-    handle = wait_for_future(rclpy_node, client.send_goal_async(goal, feedback_callback=lambda f: phases.append(
-        f.feedback.phase)))
+    # By goal: a resent goal runs as well, with feedback of its own.
+    handle = send_goal_idempotent(rclpy_node, client, goal, feedback_callback=lambda f: phases.append(
+        (bytes(f.goal_id.uuid), f.feedback.phase)))
     assert handle.accepted
     result = wait_for_future(rclpy_node, handle.get_result_async()).result
     assert result.success and result.grasp_success and result.reward == 1.0
     assert result.message == "row=117"
     expected = ["approach", "descend", "close", "lift"]
-    spin_until(rclpy_node, lambda: len(phases) == 4, timeout_s=10.0)
+    mine = bytes(handle.goal_id.uuid)
+    spin_until(rclpy_node, lambda: sum(g == mine for g, _ in phases) == 4, timeout_s=10.0)
+    phases = [phase for g, phase in phases if g == mine]
     # Feedback sent before the server has matched the client's feedback subscriber may be lost
     # (volatile QoS); what arrives must be in phase order.
     assert phases and phases == [p for p in expected if p in phases], phases

@@ -59,3 +59,28 @@ def test_a_before_frame_the_ring_dropped_is_stood_in_for_by_the_decisions_height
     # A stamp that no decision here made stands in for nothing.
     with pytest.raises(KeyError, match="before stamp 3 ns"):
         core.transition_from_stamps(3, 39, *args, decided_on_ns=7)
+
+
+def test_frames_a_queued_transition_names_outlive_the_ring_until_it_is_rebuilt():
+    # The learner is busy with a training step when a Transition comes: before it rebuilds the
+    # sample the camera has run on far past the ring, the "after" frame arriving only after the
+    # Transition. Held frames survive; once rebuilt they are let go.
+    core = PolicyCore(PolicyConfig(device="cpu", num_threads=1), buffer_size=2)
+    color, height, _ = block_scene(np.random.default_rng(3))
+    core.add_heightmap(1, color, height, WORKSPACE, 0.002)
+    choice = core.decide(explore=False, allowed=(), max_age_s=0.0).choice
+    for stamp in range(2, 10):
+        core.add_heightmap(stamp, color, height, WORKSPACE, 0.002)
+    core.hold_for_transition(5, 12, decided_on_ns=1)  # 5: the executor's before, gone from the ring
+    core.hold_for_transition(12, 14)  # the next transition starts from the same frame
+    after = color.copy()
+    after[0, 0] = 255
+    for stamp in range(10, 40):
+        core.add_heightmap(stamp, after if stamp == 12 else color, height, WORKSPACE, 0.002)
+    args = (choice.primitive, choice.row, choice.col, choice.rotation, 0.0, False, False)
+    sample = core.transition_from_stamps(5, 12, *args, decided_on_ns=1)
+    assert np.array_equal(sample.next_color_hm, after)
+    assert core.transition_from_stamps(12, 14, *args).color_hm[0, 0].tolist() == [255, 255, 255]
+    assert core.cells[""].held == {}
+    with pytest.raises(KeyError, match="before stamp 12 ns"):
+        core.transition_from_stamps(12, 14, *args)

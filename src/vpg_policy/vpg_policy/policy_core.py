@@ -34,6 +34,8 @@ LOG = logging.getLogger(__name__)
 LATEST_CHECKPOINT = "latest.pt"
 # Decision heightmaps kept per cell for the transitions that come back after their primitive.
 DECISIONS_KEPT = 8
+# Frames held per cell for Transitions queued to the learner (350 kB each): the queue holds 32.
+HELD_KEPT = 64
 
 
 class PolicyUnavailable(RuntimeError):
@@ -72,12 +74,35 @@ class CellHeightmaps:
         # stamp is the decision's heightmap) comes back, a camera at 10 Hz has pushed that heightmap
         # out of a 16-frame ring.
         self.decided: "collections.OrderedDict[int, tuple[StoredHeightmap, int]]" = collections.OrderedDict()
+        # Frames that Transitions waiting in the learner's queue name, with how many name each, kept
+        # until they are rebuilt: a training step (seconds on a loaded 2-core machine, more with a
+        # checkpoint) let the camera push an "after" frame out of the ring before the learner came to it.
+        self.held: "collections.OrderedDict[int, list]" = collections.OrderedDict()
 
     def add(self, stored: StoredHeightmap) -> None:
         self.recent.pop(stored.stamp_ns, None)
         self.recent[stored.stamp_ns] = stored
         while len(self.recent) > self.buffer_size:
             self.recent.popitem(last=False)
+        if stored.stamp_ns in self.held and self.held[stored.stamp_ns][0] is None:
+            self.held[stored.stamp_ns][0] = stored
+
+    def hold(self, stamps: Iterable[int]) -> None:
+        """Keep the frames ``stamps`` (those here now, and those still to come) until ``release``."""
+        for stamp in set(map(int, stamps)) - {0}:
+            entry = self.held.setdefault(stamp, [self.find(stamp), 0])
+            entry[1] += 1
+            self.held.move_to_end(stamp)
+        while len(self.held) > HELD_KEPT:
+            self.held.popitem(last=False)
+
+    def release(self, stamps: Iterable[int]) -> None:
+        for stamp in set(map(int, stamps)) - {0}:
+            entry = self.held.get(stamp)
+            if entry is not None:
+                entry[1] -= 1
+                if entry[1] <= 0:
+                    del self.held[stamp]
 
     def latest(self) -> Optional[StoredHeightmap]:
         return next(reversed(self.recent.values()), None)
@@ -90,6 +115,8 @@ class CellHeightmaps:
 
     def find(self, stamp_ns: int) -> Optional[StoredHeightmap]:
         found = self.recent.get(int(stamp_ns))
+        if found is None and int(stamp_ns) in self.held:
+            found = self.held[int(stamp_ns)][0]
         if found is None and int(stamp_ns) in self.decided:
             found = self.decided[int(stamp_ns)][0]
         return found
@@ -202,6 +229,16 @@ class PolicyCore:
             self._cell(cell).remember_decision(heightmap, version)
         return Decision(choice, q_maps, heightmap, inference_ms, version)
 
+    def hold_for_transition(self, before_ns: int, after_ns: int, decided_on_ns: int = 0, cell: str = "") -> None:
+        """A Transition naming these frames has come and waits for ``transition_from_stamps``: keep
+        them (and the after frame when it arrives) however far the camera runs on meanwhile."""
+        with self.store_lock:
+            self._cell(cell).hold((before_ns, after_ns, decided_on_ns))
+
+    def release_transition(self, before_ns: int, after_ns: int, decided_on_ns: int = 0, cell: str = "") -> None:
+        with self.store_lock:
+            self._cell(cell).release((before_ns, after_ns, decided_on_ns))
+
     def transition_from_stamps(self, before_ns: int, after_ns: int, primitive: int, row: int, col: int,
                                rotation: int, reward: float, grasp_success: bool,
                                change_detected: bool, wait_s: float = 0.0, cell: str = "",
@@ -215,6 +252,7 @@ class PolicyCore:
         dropped once the transition comes, seconds later; the decision's heightmap shows the same
         scene (nothing moves between a decision and its motion), so it stands in."""
         deadline = time.monotonic() + wait_s
+        named = (before_ns, after_ns, decided_on_ns)
         with self.heightmap_arrived:
             while True:
                 store = self._cell(cell)
@@ -226,6 +264,7 @@ class PolicyCore:
                     break
                 self.heightmap_arrived.wait(timeout=min(remaining, 0.1))
             version = store.version_of_decision(before_ns)
+            store.release(named)
         for name, stamp, found in (("before", before_ns, before), ("after", after_ns, after)):
             if found is None:
                 raise KeyError(f"no buffered heightmap{f' of {cell}' if cell else ''} with the {name} stamp {stamp} "

@@ -186,10 +186,15 @@ class PolicyNode(Node):
     def transition_callback(self, msg, cell: str = ""):
         if not self.params["training"]:
             return
+        stamps = (stamp_to_ns(msg.heightmap_before_stamp), stamp_to_ns(msg.heightmap_after_stamp),
+                  stamp_to_ns(msg.action.heightmap_stamp))
+        # Held now, before the queue: the training thread may be seconds away from this sample.
+        self.core.hold_for_transition(*stamps, cell=cell)
         try:
             # The sample is rebuilt in the training thread: its "after" heightmap may still be on its way.
             self.train_queue.put_nowait((cell, msg))
         except queue.Full:
+            self.core.release_transition(*stamps, cell=cell)
             self.get_logger().warning("training queue full: transition dropped (training slower than acting)")
 
     def training_loop(self):
