@@ -1,7 +1,8 @@
 """`vpg bench fleet`: training throughput of N simulated cells and one learner against one cell,
 measured back to back on this machine, with the CPU of every process.
 
-Each phase runs `vpg train` through the node graph (one cell, then `--cells N`), waits for the first
+Each phase runs `vpg train` through the node graph (one cell, then `--cells N`; with --inprocess,
+`vpg train --inprocess`, the cells of the second phase in worker processes), waits for the first
 logged action (the graph is up and acting), then measures for ``--minutes``: actions logged by the
 supervisors (per cell), training iterations the learner made (policy_node's "iteration K" lines),
 transitions it dropped, and the CPU each node process used (from /proc). Then it stops the run with
@@ -41,21 +42,40 @@ def learner_state(graph_log: pathlib.Path) -> tuple[int, int]:
     return iteration, dropped
 
 
-def snapshot(proc: subprocess.Popen, out: pathlib.Path) -> dict:
+def process_name(pid: int, command: str, trainer_pid: int) -> str:
+    """A node's name (decision_bench.node_name); in-process, the trainer (which holds the learner)
+    and each cell's worker process."""
+    if pid == trainer_pid:
+        return "vpg train (learner, supervisors)"
+    try:
+        argv = pathlib.Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        argv = b""
+    if b"spawn_main" in argv:
+        return f"cell worker (pid {pid})"
+    return node_name(pid, command)
+
+
+def snapshot(proc: subprocess.Popen, out: pathlib.Path, inprocess: bool = False) -> dict:
     pids = descendants(proc.pid)
+    if inprocess:
+        pids[proc.pid] = "vpg train"
     rows = read_log(out / "train_log.jsonl")
-    iteration, dropped = learner_state(out / "graph.log")
+    # In-process every logged action is one learner step; through the graph, policy_node says.
+    iteration, dropped = (len(rows), 0) if inprocess else learner_state(out / "graph.log")
     per_cell: dict[str, int] = {}
     for row in rows:
         per_cell[row.get("cell") or "cell"] = per_cell.get(row.get("cell") or "cell", 0) + 1
     return {"t": time.monotonic(), "rows": len(rows), "per_cell": per_cell, "learner": iteration,
-            "dropped": dropped, "cpu": {pid: (node_name(pid, cmd), cpu_seconds(pid)) for pid, cmd in pids.items()}}
+            "dropped": dropped,
+            "cpu": {pid: (process_name(pid, cmd, proc.pid), cpu_seconds(pid)) for pid, cmd in pids.items()}}
 
 
-def phase(cells: int, minutes: float, seed: int, folder: pathlib.Path, startup_s: float, progress) -> dict:
+def phase(cells: int, minutes: float, seed: int, folder: pathlib.Path, startup_s: float, progress,
+          inprocess: bool = False) -> dict:
     out = folder / (f"cells_{cells}" if cells else "one_cell")
     argv = [sys.executable, "-m", "vpg_bringup.cli", "train", "--iterations", "1000000", "--seed", str(seed),
-            "--out", str(out), "--graph-log", str(out / "graph.log")]
+            "--out", str(out)] + (["--inprocess"] if inprocess else ["--graph-log", str(out / "graph.log")])
     if cells:
         argv += ["--cells", str(cells)]
     out.mkdir(parents=True, exist_ok=True)
@@ -69,16 +89,16 @@ def phase(cells: int, minutes: float, seed: int, folder: pathlib.Path, startup_s
                 raise RuntimeError(f"{label}: no action logged within {startup_s:.0f} s (exit {proc.poll()}); "
                                    f"see {out / 'train.stderr'}")
             time.sleep(1.0)
-        first = snapshot(proc, out)
+        first = snapshot(proc, out, inprocess)
         end = first["t"] + minutes * 60.0
         while time.monotonic() < end:
             time.sleep(min(60.0, max(0.0, end - time.monotonic())))
-            now = snapshot(proc, out)
+            now = snapshot(proc, out, inprocess)
             print(f"  {label}: {(now['t'] - first['t']) / 60:.1f} / {minutes:g} min, {now['rows'] - first['rows']} "
                   f"actions, learner at {now['learner']}", file=progress, flush=True)
             if proc.poll() is not None:
                 raise RuntimeError(f"{label}: vpg train ended early (exit {proc.returncode}); see {out}")
-        last = snapshot(proc, out)
+        last = snapshot(proc, out, inprocess)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGTERM)
@@ -113,6 +133,9 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--startup-s", type=float, default=600.0, help="how long a phase may take to log its first action")
     parser.add_argument("--keep", type=pathlib.Path, help="keep both runs (logs, checkpoints) in this folder")
+    parser.add_argument("--inprocess", action="store_true",
+                        help="`vpg train --inprocess` in both phases: the cells in worker processes, the learner "
+                             "in the trainer's process (no ROS)")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = parser.parse_args(argv)
     if args.cells < 2 or args.minutes <= 0:
@@ -121,8 +144,8 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="vpg-bench-fleet-") as scratch:
         folder = args.keep or pathlib.Path(scratch)
         try:
-            one = phase(0, one_minutes, args.seed, folder, args.startup_s, sys.stderr)
-            fleet = phase(args.cells, args.minutes, args.seed, folder, args.startup_s, sys.stderr)
+            one = phase(0, one_minutes, args.seed, folder, args.startup_s, sys.stderr, args.inprocess)
+            fleet = phase(args.cells, args.minutes, args.seed, folder, args.startup_s, sys.stderr, args.inprocess)
         except RuntimeError as error:
             print(f"vpg bench fleet: {error}", file=sys.stderr)
             return 1
@@ -130,11 +153,12 @@ def main(argv=None) -> int:
               "ratio_learner_iterations": round(fleet["learner_iterations_per_hour"]
                                                 / max(one["learner_iterations_per_hour"], 1e-9), 2),
               "ratio_actions": round(fleet["actions_per_hour"] / max(one["actions_per_hour"], 1e-9), 2),
-              "cpu_count": os.cpu_count()}
+              "cpu_count": os.cpu_count(), "path": "inprocess" if args.inprocess else "graph"}
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
-    print(f"training through the node graph on {os.cpu_count()} CPUs, back to back")
+    path = "in this process (cells in worker processes)" if args.inprocess else "through the node graph"
+    print(f"training {path} on {os.cpu_count()} CPUs, back to back")
     for label, r in (("one cell", one), (f"{fleet['cells']} cells", fleet)):
         print(f"  {label:8s} ({r['measured_min']:.1f} min): learner {r['learner_iterations_per_hour']:.0f} "
               f"iterations/h, {r['actions_per_hour']:.0f} actions/h "

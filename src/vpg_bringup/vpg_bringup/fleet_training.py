@@ -3,6 +3,8 @@
 Each cell runs its own episodes on a thread of its own (the supervisor's side of
 ``vpg launch sim --cells N``: reset, ask the shared policy_node, execute), with its own scene
 seeds (``--seed`` + 1000 (k - 1) + episode); policy_node learns from every cell's transitions.
+With ``--inprocess`` the cells are worker processes (``inprocess.worker_cell``) and the learner is
+an ``InProcessPolicy`` in this process, shared by the cells' threads (``CellAgent``).
 One log row per action, in the order the actions end, each naming its cell (``TrainLogRow.cell``);
 ``iteration`` counts the actions of all cells together.
 
@@ -96,17 +98,21 @@ def train_fleet(cells: list[FleetCell], run: TrainingRun, log_path: pathlib.Path
             scene = None
 
             def on_step(record: RunRecord, step: EpisodeStep, decision) -> None:
+                # Logged even after a stop: the action ran and the learner has it (an action in hand
+                # when another cell reached --iterations makes the log one or more rows longer).
                 with lock:
-                    if stop.is_set():
-                        raise _Stop
                     run.iteration += 1
                     fc.actions += 1
+                    # The learner's figures where it runs in this process (NaN through the graph).
+                    result = getattr(fc.agent, "last_train", None)
                     row = TrainLogRow(run.iteration, fc.episode, int(step.primitive), bool(step.grasp_success),
                                       bool(step.change_detected), float(step.reward), bool(decision.explored),
                                       float(decision.q_value), bool(step.ok),
                                       round(run.wall_offset_s + time.monotonic() - started, 2), int(decision.row),
                                       int(decision.col), int(decision.rotation), int(step.objects_left or 0),
-                                      math.nan, math.nan, scene.kind, scene.test_case, fc.name)
+                                      result.loss if result is not None else math.nan,
+                                      result.label if result is not None else math.nan, scene.kind,
+                                      scene.test_case, fc.name)
                     log_file.write(json.dumps(dataclasses.asdict(row)) + "\n")
                     log_file.flush()
                     progress.update(run.iteration, cells)
@@ -114,7 +120,7 @@ def train_fleet(cells: list[FleetCell], run: TrainingRun, log_path: pathlib.Path
                         reason["why"] = reason["why"] or "iterations reached"
                     if deadline is not None and time.monotonic() >= deadline:
                         reason["why"] = reason["why"] or f"--minutes {run.minutes} reached"
-                    if reason["why"]:
+                    if reason["why"] or stop.is_set():
                         stop.set()
                         raise _Stop
 

@@ -56,7 +56,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--cells", type=positive_int, metavar="N",
                         help="train in N simulated cells at once (vpg launch sim --cells N): one policy_node "
                              "learns from all of them; each cell has its own scene seeds "
-                             "(--seed + 1000 (k - 1) + episode) and the log names the cell of each action")
+                             "(--seed + 1000 (k - 1) + episode) and the log names the cell of each action. "
+                             "With --inprocess: N cells in worker processes, one learner in this process")
     parser.add_argument("--inprocess", action="store_true",
                         help="run the same libraries in this process instead of through the node graph (faster)")
     parser.add_argument("--minutes", type=positive_float, help="stop (and save) after this wall-clock time")
@@ -78,12 +79,12 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-@contextlib.contextmanager
-def inprocess_backend(args, run: training.TrainingRun, log_path: pathlib.Path):
-    """(cell, agent, recorder) in this process; resumes from <out>/checkpoints/latest.pt."""
-    from vpg_bringup.inprocess.cell import InProcessCell
+def inprocess_learner(args, run: training.TrainingRun, log_path: pathlib.Path):
+    """(InProcessPolicy, log rows kept, the checkpoint resumed from or ""): resumed from
+    <out>/checkpoints/latest.pt when there is one, the log cut back to it; else a fresh network and
+    no log."""
     from vpg_bringup.inprocess.policy import InProcessPolicy
-    from vpg_bringup.policy_settings import make_policy_config, repo_root
+    from vpg_bringup.policy_settings import make_policy_config
     latest = args.out / "checkpoints" / "latest.pt"
     overrides = {"device": "cpu", "num_threads": args.threads}
     if args.learning_rate is not None:
@@ -97,7 +98,17 @@ def inprocess_backend(args, run: training.TrainingRun, log_path: pathlib.Path):
     rows = training.cut_log(log_path, run.iteration) if resume else []
     if not resume and log_path.exists():
         log_path.unlink()
-    _resume_from(rows, run, f"{latest}" if resume else "")
+    return agent, rows, str(latest) if resume else ""
+
+
+@contextlib.contextmanager
+def inprocess_backend(args, run: training.TrainingRun, log_path: pathlib.Path):
+    """(cell, agent, recorder) in this process; resumes from <out>/checkpoints/latest.pt."""
+    from vpg_bringup.inprocess.cell import InProcessCell
+    from vpg_bringup.policy_settings import repo_root
+    agent, rows, resumed = inprocess_learner(args, run, log_path)
+    config = agent.config
+    _resume_from(rows, run, resumed)
     (args.out / "train_config.json").write_text(json.dumps(
         {"method": args.method, "objects": args.objects, "seed": args.seed, "iterations": args.iterations,
          **training.scenario_summary(run), "path": "inprocess", "policy": config.as_dict()}, indent=2))
@@ -210,6 +221,50 @@ def train_cells(args, run: training.TrainingRun, log_path: pathlib.Path) -> tupl
             graph_log.close()
 
 
+def train_cells_inprocess(args, run: training.TrainingRun, log_path: pathlib.Path) -> tuple[int, str]:
+    """``--inprocess --cells N``: N simulated cells in worker processes (inprocess.worker_cell), one
+    learner in this process (vpg_bringup.fleet_training, as through the graph); resumes from
+    <out>/checkpoints/latest.pt, the log cut back to it."""
+    import signal
+    import threading
+    from vpg_bringup import fleet_training
+    from vpg_bringup.graph.launcher import cell_names
+    from vpg_bringup.inprocess.worker_cell import WorkerCell
+    policy, rows, resumed = inprocess_learner(args, run, log_path)
+    if run.iteration >= args.iterations:
+        print(f"vpg train: {args.out} already holds {run.iteration} iterations (>= --iterations)", file=sys.stderr)
+        return run.iteration, ""
+    run.wall_offset_s = rows[-1]["wall_s"] if rows else 0.0
+    if resumed:
+        print(f"vpg train: resuming from {resumed} at iteration {run.iteration}", file=sys.stderr)
+    names = cell_names(args.cells)
+    (args.out / "train_config.json").write_text(json.dumps(
+        {"method": args.method, "objects": args.objects, "seed": args.seed, "iterations": args.iterations,
+         **training.scenario_summary(run), "path": "inprocess", "cells": names,
+         "cell_seeds": {n: fleet_training.cell_seed(args.seed, k) for k, n in enumerate(names, 1)},
+         "policy": policy.config.as_dict()}, indent=2))
+    stop = threading.Event()
+    workers = []
+    previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    try:
+        for name in names:
+            workers.append(WorkerCell(name))
+            print(f"vpg train: {name} runs in worker process {workers[-1].pid}", file=sys.stderr, flush=True)
+        cells = [fleet_training.FleetCell(n, w, policy.for_cell(n, args.checkpoint_every),
+                                          fleet_training.cell_seed(args.seed, k))
+                 for k, (n, w) in enumerate(zip(names, workers), 1)]
+        fleet_training.resume_cells(cells, rows)
+        return fleet_training.train_fleet(cells, run, log_path, stop,
+                                          weights_version=lambda: policy.trainer.iteration)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        policy.save()
+        # The log ends where the checkpoint does, so a resumed run repeats nothing.
+        training.cut_log(log_path, policy.trainer.iteration)
+        for worker in workers:
+            worker.close()
+
+
 def _resume_from(rows: list[dict], run: training.TrainingRun, source: str) -> None:
     run.episode = rows[-1]["episode"] + 1 if rows else 0
     run.wall_offset_s = rows[-1]["wall_s"] if rows else 0.0
@@ -250,12 +305,14 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(error))
     if args.inprocess and (args.transport or args.start_discovery_server):
         parser.error("--transport and --start-discovery-server configure the node graph; not with --inprocess")
-    if args.cells and args.inprocess:
-        parser.error("--cells runs N cells through the node graph; it does not combine with --inprocess")
+    if args.cells and args.inprocess and args.record:
+        parser.error("--record with --inprocess records one cell; --cells N records a bag per cell through the graph")
     backend = inprocess_backend if args.inprocess else graph_backend
     reason = ""
     try:
-        if args.cells:
+        if args.cells and args.inprocess:
+            _, reason = train_cells_inprocess(args, run, log_path)
+        elif args.cells:
             _, reason = train_cells(args, run, log_path)
         else:
             with backend(args, run, log_path) as (cell, agent, recorder):

@@ -94,25 +94,52 @@ class InProcessPolicy:
     def save(self) -> pathlib.Path:
         return self.core.save()
 
-    def observe(self, hm) -> None:
-        """Hand a heightmap (``HeightmapData``) to the core, as heightmap_callback does."""
-        self.core.add_heightmap(hm.stamp_ns, hm.color, hm.height, hm.workspace, hm.resolution)
+    def observe(self, hm, cell: str = "") -> None:
+        """Hand a heightmap (``HeightmapData``) of ``cell`` to the core, as heightmap_callback does."""
+        self.core.add_heightmap(hm.stamp_ns, hm.color, hm.height, hm.workspace, hm.resolution, cell=cell)
 
-    def choose(self, hm, explore: bool):
+    def choose(self, hm, explore: bool, cell: str = ""):
         """An ``ActionChoice`` on ``hm`` (greedy unless ``explore``), as select_callback does."""
-        self.observe(hm)
-        return self.core.decide(explore, (), 0.0).choice
+        self.observe(hm, cell)
+        return self.core.decide(explore, (), 0.0, cell).choice
 
-    def learn(self, step: EpisodeStep, choice) -> object:
+    def learn(self, step: EpisodeStep, choice, cell: str = "") -> object:
         """Rebuild the sample from the two heightmap stamps (as transition_callback) and train."""
         if not (step.ok or self.learn_from_failures):
             return None
-        self.observe(step.after)
+        self.observe(step.after, cell)
         transition = self.core.transition_from_stamps(step.before.stamp_ns, step.after.stamp_ns, choice.primitive,
                                                       choice.row, choice.col, choice.rotation, step.reward,
-                                                      step.grasp_success, step.change_detected)
+                                                      step.grasp_success, step.change_detected, cell=cell)
         self.last_train = (self.core.test_learn if self.test_learning else self.core.train)(transition)
         return self.last_train
+
+    def for_cell(self, cell: str, checkpoint_every: int = 0) -> "CellAgent":
+        """The ``episode.Agent`` of one of several cells that this policy learns from at once."""
+        return CellAgent(self, cell, checkpoint_every)
+
+
+class CellAgent:
+    """One cell's view of a learner shared by several cells (``vpg train --inprocess --cells N``):
+    its heightmaps go under its own name, as policy_node keeps each cell's, since every cell's
+    simulated clock starts at 0 and stamps alone would mix the cells' frames. The learner is saved
+    every ``checkpoint_every`` of its training steps, whichever cell made them (0: never here)."""
+
+    def __init__(self, policy: InProcessPolicy, cell: str, checkpoint_every: int = 0):
+        self.policy, self.cell, self.checkpoint_every = policy, cell, checkpoint_every
+        self.last_train = None  # this cell's last step (the policy's may be another cell's)
+
+    def reset_weights(self) -> str:
+        raise RuntimeError("a learner shared by several cells is not reset by one of them")
+
+    def choose(self, hm, explore: bool):
+        return self.policy.choose(hm, explore, self.cell)
+
+    def learn(self, step: EpisodeStep, choice) -> object:
+        result = self.last_train = self.policy.learn(step, choice, self.cell)
+        if result is not None and self.checkpoint_every and result.iteration % self.checkpoint_every == 0:
+            self.policy.save()
+        return result
 
 
 def export_weights(checkpoint: pathlib.Path, out: pathlib.Path) -> pathlib.Path:
