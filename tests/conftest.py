@@ -103,6 +103,19 @@ def spin_until(node, predicate, timeout_s=20.0, step_s=0.05):
     return predicate()
 
 
+def wait_until(predicate, timeout_s: float, what: str, log: pathlib.Path | None = None):
+    """``predicate()``'s first true value, polled without ROS; AssertionError naming ``what`` (and
+    the tail of ``log``, the processes' output) when none comes within ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.2)
+    tail = log.read_text()[-4000:] if log is not None and log.exists() else ""
+    raise AssertionError(f"not within {timeout_s:.0f} s: {what}" + (f"\n--- output tail:\n{tail}" if tail else ""))
+
+
 def wait_for_future(node, future, timeout_s=20.0):
     if not spin_until(node, future.done, timeout_s):
         raise TimeoutError(f"no answer within {timeout_s} s")

@@ -12,7 +12,6 @@ import pathlib
 import signal
 import socket
 import threading
-import time
 
 import pytest
 
@@ -21,6 +20,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 rclpy = pytest.importorskip("rclpy")
 torch = pytest.importorskip("torch")
 
+from conftest import wait_until  # noqa: E402
 from vpg_bringup.graph.backend import GraphCell, GraphDecision  # noqa: E402
 from vpg_bringup.graph.client import GraphClient  # noqa: E402
 from vpg_bringup.graph.process import launched_graph  # noqa: E402
@@ -49,17 +49,6 @@ def replay_cells(checkpoint: pathlib.Path) -> list[tuple[str, int]]:
         return []
     replay = torch.load(checkpoint, weights_only=True)["replay"]
     return list(zip(replay["cells"], replay["weights_versions"].tolist()))
-
-
-def wait_until(predicate, timeout_s: float, what: str, log: pathlib.Path | None = None):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.2)
-    tail = log.read_text()[-4000:] if log is not None and log.exists() else ""
-    raise AssertionError(f"not within {timeout_s:.0f} s: {what}" + (f"\n--- graph log tail:\n{tail}" if tail else ""))
 
 
 def act(client: GraphClient, runs: int, seed: int, outcomes: list) -> None:

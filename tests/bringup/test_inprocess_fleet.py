@@ -7,9 +7,10 @@ import re
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
+
+from conftest import wait_until
 
 pytestmark = pytest.mark.slow
 
@@ -18,16 +19,6 @@ torch = pytest.importorskip("torch")
 
 def rows(log):
     return [json.loads(line) for line in log.read_text().splitlines()] if log.exists() else []
-
-
-def wait_until(predicate, timeout_s, what, output):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.2)
-    raise AssertionError(f"not within {timeout_s} s: {what}\n{output.read_text()[-3000:]}")
 
 
 def train(out, iterations, stderr):
