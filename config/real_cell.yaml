@@ -84,6 +84,12 @@ executor_node:
     # After a guard trips, the arm is back at its last contact-free joints this soon (s).
     contact_stop_s: 0.024
     require_wrench: true
+    # Arm the UR driver's tool_contact_controller (/tool_contact_controller/detect_tool_contact,
+    # ur_msgs/ToolContact) for every grasp descent, so the robot itself stops on contact however late
+    # this PC reads the wrench. Off here: the driver starts that controller inactive; activate it
+    # (ros2 control switch_controllers --activate tool_contact_controller) and set true. A descent is
+    # refused when the goal cannot be armed.
+    tool_contact: false
     # Move only while the UR driver's io_and_status_controller reports the program running, robot
     # mode RUNNING and safety mode NORMAL; after any stop nothing moves until /vpg/rearm is called.
     require_robot_ready: true

@@ -76,6 +76,10 @@ sim_node:
     # UR driver stand-in (docs/ur_driver_standin.md). Protective stop when the mean contact |F| of 3
     # control cycles passes this, N (UR5 default Normal-mode force limit); 0 = never.
     protective_stop_force_n: 150.0
+    # The tool_contact_controller stand-in (/tool_contact_controller/detect_tool_contact): while the
+    # executor's goal runs (every grasp descent), the arm stops in the control cycle where the mean
+    # contact |F| of 3 cycles passes this, N: the executor's contact_force_limit_n.
+    tool_contact_force_n: 5.0
     # The External Control program plays at start (false: stopped until /dashboard_client/play).
     program_running_at_start: true
     # Its pendant and safety hooks stay node defaults, set at run time (ros2 param set, or
@@ -150,6 +154,10 @@ executor_node:
     # After a guard trips, the arm is back at its last contact-free joints this soon (s).
     contact_stop_s: 0.008
     require_wrench: true
+    # Arm sim_node's tool_contact_controller stand-in for every grasp descent: the arm stops in the
+    # control cycle of a contact, however late this PC reads the wrench (a descent is refused when
+    # /tool_contact_controller/detect_tool_contact cannot be armed).
+    tool_contact: true
     # Move only while the UR driver's status topics (sim_node stands in for them) report the program
     # running, robot mode RUNNING and safety mode NORMAL; after any stop nothing moves until
     # /vpg/rearm is called.

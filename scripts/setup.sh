@@ -86,6 +86,7 @@ build_interfaces ur_dashboard_msgs ur_dashboard_msgs 'from ur_dashboard_msgs.msg
 build_interfaces control_msgs control_msgs 'from control_msgs.action import FollowJointTrajectory, ParallelGripperCommand'
 build_interfaces tf2_msgs tf2_msgs 'from tf2_msgs.msg import TFMessage'
 build_interfaces onrobot_gripper_msgs onrobot_gripper_msgs 'from onrobot_gripper_msgs.msg import GripperState'
+build_interfaces ur_msgs ur_msgs 'from ur_msgs.action import ToolContact'
 
 PKG_DIGEST="$(digest "$ROOT"/src/*/setup.py "$ROOT"/src/*/setup.cfg "$ROOT"/src/*/package.xml "$ROOT"/src/*/csrc/*.c)"
 # The compiled heightmap kernel lives in the source tree (editable install): rebuild if it is gone.

@@ -11,6 +11,7 @@
   <exec_depend>control_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>ur_dashboard_msgs</exec_depend>
+  <exec_depend>ur_msgs</exec_depend>
   <exec_depend>onrobot_gripper_msgs</exec_depend>
   <exec_depend>vpg_interfaces</exec_depend>
   <exec_depend>vpg_perception</exec_depend>

@@ -9,10 +9,11 @@ import math
 import numpy as np
 import pytest
 
-from conftest import CONFIG, call_idempotent, node_parameters, spin_until, wait_executor_ready, wait_for_future
+from conftest import (CONFIG, call_idempotent, node_parameters, send_goal_idempotent, spin_until, wait_executor_ready,
+                      wait_for_future)
 
 rclpy = pytest.importorskip("rclpy")
-from action_msgs.msg import GoalStatus  # noqa: E402
+from action_msgs.msg import GoalStatus, GoalStatusArray  # noqa: E402
 from builtin_interfaces.msg import Duration, Time  # noqa: E402
 from geometry_msgs.msg import WrenchStamped  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
@@ -173,6 +174,56 @@ def test_sim_node_wrench_reads_zero_at_home_and_a_press_on_the_table(sim_alone, 
                       and np.abs(np.array(joints[-1].position) - above).max() < 0.01, 60.0), wrenches[-1]
 
 
+@pytest.mark.ros
+@pytest.mark.slow
+def test_sim_node_tool_contact_stops_a_descent_onto_the_table_in_the_controller(sim_alone, rclpy_node):
+    """The tool_contact_controller stand-in: with a goal running, a trajectory into the table stops
+    at first contact, held by the controller (no PC reacts here at all), and the goal succeeds; a
+    goal cancelled before any contact ends cancelled."""
+    from ur_msgs.action import ToolContact
+
+    from vpg_sim_bridge.tool_contact_standin import ACTION_NAME
+
+    node = rclpy_node
+    wrenches, joints = [], []
+    node.create_subscription(WrenchStamped, WRENCH_TOPIC, wrenches.append, qos_profile_sensor_data)
+    node.create_subscription(JointState, "/joint_states", joints.append, 10)
+    trajectory_pub = node.create_publisher(JointTrajectory, TRAJECTORY_TOPIC, 10)
+    client = ActionClient(node, ToolContact, ACTION_NAME)
+    assert client.wait_for_server(timeout_sec=60.0)
+    assert spin_until(node, lambda: joints and wrenches and node.count_subscribers(TRAJECTORY_TOPIC) >= 1, 60.0)
+    limit = node_parameters(node, "sim_node", ["tool_contact_force_n"])["tool_contact_force_n"]
+
+    # Cancelled with nothing touched.
+    idle = send_goal_idempotent(node, client, ToolContact.Goal())
+    assert idle.accepted
+    wait_for_future(node, idle.cancel_goal_async())
+    ended = wait_for_future(node, idle.get_result_async(), 30.0)
+    assert ended.status == GoalStatus.STATUS_CANCELED and ended.result.result == ToolContact.Result.CANCELLED_BY_USER
+
+    kin = UR5Kinematics(CELL.tool_length, tuple(EXECUTOR.joint_position_limits), elbow_up=True)
+    home = np.array(joints[-1].position)
+    above = kin.solve_top_down([*PRESS_XY, 0.08], 0.0, home)
+    trajectory_pub.publish(joint_trajectory(joints[-1].name, [3.0], [above]))
+    assert spin_until(node, lambda: np.abs(np.array(joints[-1].position) - above).max() < 0.01, 60.0)
+    # Armed, then down to 2 cm inside the table: far past anything a stop could allow.
+    armed = send_goal_idempotent(node, client, ToolContact.Goal())
+    assert armed.accepted
+    through = kin.solve_top_down([*PRESS_XY, CELL.table_height - 0.02], 0.0, above)
+    trajectory_pub.publish(joint_trajectory(joints[-1].name, [2.0], [through]))
+    done = wait_for_future(node, armed.get_result_async(), 60.0)
+    assert done.status == GoalStatus.STATUS_SUCCEEDED and done.result.result == ToolContact.Result.SUCCESS
+    # Stepped back to where it was free: after the trajectory's own end the fingertips are at the
+    # table's surface, not 2 cm into it, and press on nothing.
+    end = seconds(joints[-1].header.stamp) + 2.5
+    assert spin_until(node, lambda: seconds(joints[-1].header.stamp) > end, 60.0)
+    tcp_z = kin.forward(np.array(joints[-1].position))[2, 3]
+    assert CELL.table_height - 0.004 < tcp_z < CELL.table_height + 0.01, tcp_z
+    assert spin_until(node, lambda: seconds(wrenches[-1].header.stamp) > end, 30.0)
+    assert force_n(wrenches[-1]) < limit, [(round(seconds(w.header.stamp), 3), round(force_n(w), 1)) for w in wrenches if force_n(w) > 0.1][:60]
+    client.destroy()
+
+
 # --- executor_node: a grasp descent that lands on a neighbour --------------------------------------
 
 @pytest.fixture
@@ -225,6 +276,10 @@ def test_a_grasp_whose_finger_lands_on_a_neighbour_stops_on_contact(graph, rclpy
     node.create_subscription(PrimitivePhase, PHASE_TOPIC, phases.append, 50)
     node.create_subscription(SceneState, "/sim/scene_state", scenes.append, 10)
     node.create_subscription(Heightmap, "/vpg/heightmap", heightmaps.append, 2)
+    # The executor arms the controller's tool contact for the descent: its goals' states.
+    tool_contact_states = []
+    node.create_subscription(GoalStatusArray, "/tool_contact_controller/detect_tool_contact/_action/status",
+                             lambda msg: tool_contact_states.extend(s.status for s in msg.status_list), 10)
     reset = node.create_client(ResetScene, "/sim/reset")
     client = ActionClient(node, ExecutePrimitive, "/vpg/execute")
     assert reset.wait_for_service(timeout_sec=60.0) and client.wait_for_server(timeout_sec=60.0)
@@ -258,6 +313,8 @@ def test_a_grasp_whose_finger_lands_on_a_neighbour_stops_on_contact(graph, rclpy
     assert outcome.contact_stop, outcome
     assert outcome.max_force > EXECUTOR.contact_force_limit_n, outcome
     assert not outcome.grasp_success and outcome.reward == 0.0, outcome
+    # The controller saw the contact too (its goal succeeded): the stop does not wait on this PC.
+    assert spin_until(node, lambda: GoalStatus.STATUS_SUCCEEDED in tool_contact_states, 20.0), tool_contact_states
 
     assert spin_until(node, lambda: transitions and phases and phases[-1].phase == "done", 20.0)
     transition = transitions[-1]

@@ -5,7 +5,7 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import send_goal_idempotent, spin_until, wait_for_future
+from conftest import call_idempotent, send_goal_idempotent, spin_until, wait_for_future
 
 pytestmark = pytest.mark.ros
 
@@ -37,7 +37,8 @@ def test_select_action_round_trip(echo_server, rclpy_node):
     client = rclpy_node.create_client(SelectAction, "/vpg/select_action")
     assert client.wait_for_service(timeout_sec=30.0), "select_action server not discovered"
     request = SelectAction.Request(explore=True, allowed_primitives=[Action.GRASP])
-    response = wait_for_future(rclpy_node, client.call_async(request))
+    # The echo's answer depends on the request only: a resend after a dropped answer is safe.
+    response = call_idempotent(rclpy_node, client, request, resend_after_s=15.0)
     assert response.success
     assert response.action.primitive == Action.GRASP and response.action.explored
     assert response.message == "allowed=[1]"
@@ -46,8 +47,8 @@ def test_select_action_round_trip(echo_server, rclpy_node):
 def test_reset_scene_round_trip(echo_server, rclpy_node):
     client = rclpy_node.create_client(ResetScene, "/sim/reset")
     assert client.wait_for_service(timeout_sec=30.0)
-    response = wait_for_future(rclpy_node, client.call_async(
-        ResetScene.Request(num_objects=7, test_case="case.txt", seed=42)))
+    response = call_idempotent(rclpy_node, client, ResetScene.Request(num_objects=7, test_case="case.txt", seed=42),
+                               resend_after_s=15.0)
     assert response.success and response.objects_in_workspace == 7
     assert response.message == "seed=42 test_case=case.txt"
 

@@ -20,7 +20,7 @@ SRC = REPO / "src"
 # Imported module -> the ROS package of the same name.
 ROS_PACKAGES = {"rclpy", "launch", "launch_ros", "action_msgs", "builtin_interfaces", "control_msgs",
                 "diagnostic_msgs", "geometry_msgs", "rcl_interfaces", "rosgraph_msgs", "sensor_msgs", "std_msgs",
-                "std_srvs", "tf2_msgs", "trajectory_msgs", "ur_dashboard_msgs", "onrobot_gripper_msgs"}
+                "std_srvs", "tf2_msgs", "trajectory_msgs", "ur_dashboard_msgs", "ur_msgs", "onrobot_gripper_msgs"}
 # Imported module -> its rosdep key (ros/rosdistro rosdep/python.yaml; "-pip" keys install from PyPI).
 ROSDEP_KEYS = {"numpy": "python3-numpy", "yaml": "python3-yaml", "cv2": "python3-opencv", "torch": "python3-torch",
                "matplotlib": "python3-matplotlib", "scipy": "python3-scipy", "pybullet": "python3-pybullet-pip",

@@ -130,6 +130,10 @@ class ExecutorConfig:
     # Refuse a guarded motion when no wrench has arrived (a real cell without force sensing would
     # otherwise descend blind).
     require_wrench: bool = True
+    # Arm the UR driver's tool_contact_controller (/tool_contact_controller/detect_tool_contact) for
+    # every grasp descent, so that the robot stops in the control cycle of a contact however late
+    # this PC's guard reads the wrench; a descent is refused when it cannot be armed.
+    tool_contact: bool = True
     # Move only while the UR driver reports the program running, robot mode RUNNING and safety
     # mode NORMAL; any stop latches "needs operator" until /vpg/rearm (robot_ready.py). Off only
     # for a driver without the io_and_status_controller.

@@ -24,12 +24,15 @@ def is_free(wrench: Sequence[float]) -> bool:
 
 class ForceGuard:
     """Feed it every wrench sample of a motion (``update``); it trips once the moving average of
-    |F| over ``window`` samples passes ``limit_n`` newtons (None or <= 0: never trips)."""
+    |F| over ``window`` samples passes ``limit_n`` newtons (None or <= 0: never trips).
+    ``tool_contact``: the motion must touch nothing, so a backend that can also has the robot
+    controller stop it on contact (the UR's tool contact), which no PC load delays."""
 
-    def __init__(self, limit_n: Optional[float], window: int = 3):
+    def __init__(self, limit_n: Optional[float], window: int = 3, tool_contact: bool = False):
         if window < 1:
             raise ValueError(f"force filter window must be >= 1 sample, got {window}")
         self.limit_n = float(limit_n) if limit_n is not None and limit_n > 0 else None
+        self.tool_contact = bool(tool_contact) and self.limit_n is not None
         self._recent: collections.deque = collections.deque(maxlen=int(window))
         self.tripped = False
         self.max_force_n = 0.0

@@ -172,9 +172,10 @@ class Arm:
     def reset_force(self) -> None:
         self.max_force_n = 0.0
 
-    def guard(self, limit_n: float | None) -> ForceGuard:
-        """A guard with this arm's filter; ``limit_n`` None or 0: it only watches."""
-        return ForceGuard(limit_n, self.config.force_filter_samples)
+    def guard(self, limit_n: float | None, tool_contact: bool = False) -> ForceGuard:
+        """A guard with this arm's filter; ``limit_n`` None or 0: it only watches. ``tool_contact``:
+        a motion that may touch nothing (ForceGuard)."""
+        return ForceGuard(limit_n, self.config.force_filter_samples, tool_contact)
 
     def _run(self, trajectory: PlannedTrajectory, tcp_target: np.ndarray | None,
              guard: ForceGuard | None = None) -> None:

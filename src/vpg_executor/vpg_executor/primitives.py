@@ -71,8 +71,8 @@ def guarded_descent(arm: Arm, target: np.ndarray, clear_z: float, limit_n: float
     slow_from = np.array([target[0], target[1], max(clear_z + cfg.guard_start_m, target[2])])
     try:
         if slow_from[2] < arm.tcp_position()[2] - 1e-4:
-            arm.move_line(slow_from, label, guard=arm.guard(limit_n))
-        arm.move_line(target, label, speed_m_s=cfg.guarded_speed_m_s, guard=arm.guard(limit_n))
+            arm.move_line(slow_from, label, guard=arm.guard(limit_n, tool_contact=True))
+        arm.move_line(target, label, speed_m_s=cfg.guarded_speed_m_s, guard=arm.guard(limit_n, tool_contact=True))
         return True
     except ContactStop:
         outcome.contact_stop = True

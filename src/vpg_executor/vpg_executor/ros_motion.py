@@ -40,6 +40,7 @@ from .gripper_interface import joint_width
 from .motion import Cancelled, ContactStop, MotionError
 from .robot_ready import REARM_SERVICE, RobotNotReady, ScaledClock
 from .ros_gripper import RosGripper
+from .ros_tool_contact import ArmedToolContact, ToolContactClient
 from .trajectory import ExecutionWatch, PlannedTrajectory, plan_stop
 from vpg_perception.ros_names import in_cell
 
@@ -157,6 +158,7 @@ class RosTopicBackend:
             self.robot = RobotStatusMonitor(self._stream_node)
         self._streams.carry_clock_of(node)
         self._streams.start()
+        self._tool_contact = ToolContactClient(node, callback_group) if config.tool_contact else None
 
     def close(self) -> None:
         """Stop the streams thread and destroy its node (before the ROS context shuts down)."""
@@ -248,11 +250,19 @@ class RosTopicBackend:
     def _scaling(self) -> float | None:
         return None if self.robot is None else self.robot.scaling()
 
+    def _arm_tool_contact(self, label: str, guard: ForceGuard | None) -> ArmedToolContact | None:
+        """The controller's contact stop for a motion that may touch nothing (``tool_contact``)."""
+        if self._tool_contact is None or guard is None or not guard.tool_contact:
+            return None
+        return self._tool_contact.arm(label)
+
     def _watch_motion(self, trajectory: PlannedTrajectory, should_stop: Callable[[], bool],
-                      guard: ForceGuard | None, start_s: float, cursor: int) -> int:
+                      guard: ForceGuard | None, start_s: float, cursor: int,
+                      armed: ArmedToolContact | None = None) -> int:
         """One look at a running motion, for either interface: raises Cancelled (arm braked),
-        RobotNotReady (the robot stopped), ContactStop (the guard tripped: arm back where it was
-        free) or MotionError (the guard went blind: arm braked); else the wrench cursor to go on from."""
+        RobotNotReady (the robot stopped), ContactStop (the guard tripped, or the controller's tool
+        contact stopped the arm: arm back where it was free) or MotionError (the guard went blind:
+        arm braked); else the wrench cursor to go on from."""
         if should_stop():
             self._stop()
             raise Cancelled(f"cancelled during {trajectory.label}; arm stopped")
@@ -260,7 +270,7 @@ class RosTopicBackend:
         if stopped is not None:
             raise stopped
         tripped, cursor = self._feed(guard, start_s, cursor)
-        if tripped:
+        if tripped or (armed is not None and armed.detected()):
             raise self._brake_on_contact(trajectory, guard, start_s, cursor)
         if self._blind(guard, start_s):
             self._stop()
@@ -336,8 +346,10 @@ class RosTopicBackend:
             _, cursor = self._feed(guard, start_s, cursor)
             time.sleep(0.004)
         _, cursor = self._feed(guard, start_s, cursor)
-        return ContactStop(f"{trajectory.label} stopped on contact: {guard.filtered_n:.1f} N > {guard.limit_n:.1f} N "
-                           f"(largest {guard.max_force_n:.1f} N); arm back where it was free", guard)
+        by = (f"{guard.filtered_n:.1f} N > {guard.limit_n:.1f} N" if guard.tripped
+              else "the controller's tool contact stopped the arm")
+        return ContactStop(f"{trajectory.label} stopped on contact: {by} (largest {guard.max_force_n:.1f} N); arm back "
+                           "where it was free", guard)
 
     def has_state(self) -> bool:
         with self._lock:
@@ -371,6 +383,15 @@ class RosTopicBackend:
                 guard: ForceGuard | None = None) -> None:
         self.check_ready(trajectory.label)
         self._check_wrench(trajectory, guard)
+        armed = self._arm_tool_contact(trajectory.label, guard)
+        try:
+            self._follow_topic(trajectory, should_stop, guard, armed)
+        finally:
+            if armed is not None:
+                armed.disarm()
+
+    def _follow_topic(self, trajectory: PlannedTrajectory, should_stop: Callable[[], bool],
+                      guard: ForceGuard | None, armed: ArmedToolContact | None) -> None:
         cursor = self._wrench_cursor()
         start_s = self.now_s()
         self._publish_topic(to_msg(trajectory))
@@ -380,7 +401,7 @@ class RosTopicBackend:
         watch = ExecutionWatch(trajectory, 0.0, self.config.goal_tolerance_rad, self.config.goal_time_tolerance_s)
         wall_budget_s = 3.0 * (trajectory.duration_s + self.config.goal_time_tolerance_s) + 10.0
         while True:
-            cursor = self._watch_motion(trajectory, should_stop, guard, start_s, cursor)
+            cursor = self._watch_motion(trajectory, should_stop, guard, start_s, cursor, armed)
             with self._lock:
                 q = None if self._joints is None else self._joints.copy()
             scaling = self._scaling()
@@ -577,6 +598,15 @@ class ControlMsgsBackend(RosTopicBackend):
         if not self._follow.server_is_ready():
             raise MotionError(f"{trajectory.label}: {self._trajectory_action} is not offered (did the UR driver stop, "
                               "or is its scaled_joint_trajectory_controller unloaded?); nothing was sent")
+        armed = self._arm_tool_contact(trajectory.label, guard)
+        try:
+            self._follow_goal(trajectory, should_stop, guard, armed)
+        finally:
+            if armed is not None:
+                armed.disarm()
+
+    def _follow_goal(self, trajectory: PlannedTrajectory, should_stop: Callable[[], bool],
+                     guard: ForceGuard | None, armed: ArmedToolContact | None) -> None:
         cursor = self._wrench_cursor()
         start_s = self.now_s()
         sent = self._send_goal(to_msg(trajectory))
@@ -586,7 +616,7 @@ class ControlMsgsBackend(RosTopicBackend):
         wall_budget_s = 3.0 * (trajectory.duration_s + self.config.goal_time_tolerance_s) + 10.0
         result = None
         while True:
-            cursor = self._watch_motion(trajectory, should_stop, guard, start_s, cursor)
+            cursor = self._watch_motion(trajectory, should_stop, guard, start_s, cursor, armed)
             if result is None and sent.done():
                 handle = sent.result()
                 if not handle.accepted:

@@ -21,6 +21,9 @@ NODE_DEFAULTS = {
     "scene_state_rate_hz": 2.0,
     # /force_torque_sensor_broadcaster/wrench and /sim/contacts (the UR controller's 125 Hz).
     "wrench_rate_hz": 125.0,
+    # The tool_contact_controller stand-in (tool_contact_standin): while a goal runs, the arm stops
+    # when the mean contact |F| of 3 control cycles passes this (N).
+    "tool_contact_force_n": 5.0,
     "render_without_subscribers": False,
     "camera_view": "config",
     "default_num_objects": 10,

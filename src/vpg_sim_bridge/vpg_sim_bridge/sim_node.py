@@ -68,6 +68,7 @@ from vpg_sim_bridge.node_params import NODE_DEFAULTS, TEST_CASE_ROOTS, TRUE_CAME
 from vpg_sim_bridge.scenes import ScenePlan
 from vpg_sim_bridge.sim_runner import RunnerSettings, SimRunner
 from vpg_sim_bridge.test_cases import shipped_test_case_roots
+from vpg_sim_bridge.tool_contact_standin import ToolContactStandIn
 from vpg_sim_bridge.trajectory_follower import make_trajectory
 from vpg_sim_bridge.ur_driver_standin import PARAMETERS as STANDIN_PARAMETERS, UrDriverStandIn
 from vpg_perception.ros_names import in_cell
@@ -208,6 +209,8 @@ class SimNode(Node):
         self.ur = UrDriverStandIn(self, self.cell)
         self.follow_joint_trajectory = FollowJointTrajectoryServer(self.context, self.cell, self.ur, self.commands,
                                                                    self.get_logger().get_child("follow_joint_trajectory"))
+        self.tool_contact = ToolContactStandIn(self.context, self.cell, self.ur, float(value["tool_contact_force_n"]),
+                                               self.get_logger().get_child("tool_contact"))
         self.add_on_set_parameters_callback(self.parameters_callback)
 
     def parameters_callback(self, params) -> SetParametersResult:
@@ -321,14 +324,16 @@ class SimNode(Node):
             self.runner.pace()
 
     def publish_contact(self, stamp) -> None:
-        """The wrench (also the protective stop's input) and the contact list at the current physics
+        """The wrench (also the protective stop's and tool contact's input) and the contact list at the current physics
         state; each goes out only while subscribed (a reading costs a PyBullet contact query; the loop
         has 4 ms a step), and the wrench is read at all only when one of the two needs it."""
-        guarded = self.ur.guards_force
-        if guarded or self.wrench_pub.get_subscription_count():
+        guarded, watching = self.ur.guards_force, self.tool_contact.watching
+        if guarded or watching or self.wrench_pub.get_subscription_count():
             wrench = self.cell.wrench()
             if guarded:
                 self.ur.check_force(force_magnitude(wrench))
+            if watching:
+                self.tool_contact.update(force_magnitude(wrench))
             if self.wrench_pub.get_subscription_count():
                 self.wrench_pub.publish(conv.wrench_stamped(stamp, wrench))
         if self.contacts_pub.get_subscription_count():
@@ -379,6 +384,7 @@ def main(args=None) -> int:
             node.stopping.set()
             node.camera.close()
             node.follow_joint_trajectory.close()
+            node.tool_contact.close()
             node.gripper_driver.close()
         executor.shutdown(timeout_sec=2.0)
         if spinner.is_alive():
