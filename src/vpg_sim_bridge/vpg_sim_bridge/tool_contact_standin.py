@@ -26,7 +26,6 @@ from __future__ import annotations
 import collections
 import threading
 
-import numpy as np
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from ur_msgs.action import ToolContact
