@@ -12,7 +12,11 @@ executor's autonomous loop on, so the calls compete with an arm that is working.
 ``--cells N`` (N >= 2) measures a fleet against one cell, back to back: first the graph of one cell
 as above, then `vpg launch sim --cells N` with one caller per cell, all at once (each its own
 process context and thread, as each cell's supervisor would call), and reports each cell's p50 and
-p95 over the one-cell figures (target: at most 1.5x).
+p95 over the one-cell figures (target: at most 1.5x). ``--arrivals`` says when the callers call:
+``lockstep`` (the default, the worst case) starts them together, ``--gap-s`` after each answer, so
+their calls collide every time and one waits for the other's decision; ``independent`` gives each
+caller seeded exponential pauses of mean ``--gap-s`` (Poisson arrivals, as supervisors whose actions
+take their own time), in the one-cell phase too, so both phases see the same arrivals.
 """
 from __future__ import annotations
 
@@ -20,14 +24,30 @@ import argparse
 import json
 import os
 import pathlib
+import random
 import statistics
 import sys
 import time
+from typing import Callable
 
 TARGET_P50_MS = 150.0
 TARGET_P95_MS = 300.0
 TARGET_FLEET_RATIO = 1.5
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
+ARRIVALS = ("lockstep", "independent")
+
+
+def make_pauses(arrivals: str, gap_s: float, seed: int) -> Callable[[], float]:
+    """The pause before each call (s): ``gap_s`` every time (lockstep), or exponential draws of
+    mean ``gap_s`` from a generator seeded ``seed`` (independent)."""
+    if arrivals == "lockstep":
+        return lambda: gap_s
+    if arrivals != "independent":
+        raise ValueError(f"arrivals must be one of {', '.join(ARRIVALS)}, got {arrivals!r}")
+    if not gap_s > 0:
+        raise ValueError("independent arrivals need a mean gap > 0 s")
+    draws = random.Random(seed)
+    return lambda: draws.expovariate(1.0 / gap_s)
 
 
 def percentile(values: list[float], q: float) -> float:
@@ -93,9 +113,10 @@ def node_name(pid: int, command: str) -> str:
     return command
 
 
-def timed_calls(node, client, calls: int, gap_s: float, label: str, progress, before_call=None,
+def timed_calls(node, client, calls: int, pause_s: Callable[[], float], label: str, progress, before_call=None,
                 executor=None) -> dict:
-    """``calls`` greedy select_action round trips, ``gap_s`` apart, after one untimed answered call."""
+    """``calls`` greedy select_action round trips after one untimed answered call, each followed by a
+    pause of ``pause_s()`` seconds (the first comes before the first timed call)."""
     import rclpy
     from vpg_interfaces.srv import SelectAction
 
@@ -114,8 +135,14 @@ def timed_calls(node, client, calls: int, gap_s: float, label: str, progress, be
             break
         if time.monotonic() > deadline:
             raise RuntimeError(f"{label}: select_action never succeeded: {answer}")
+    def pause() -> None:
+        pause_until = time.monotonic() + pause_s()
+        while time.monotonic() < pause_until:
+            rclpy.spin_once(node, executor=executor, timeout_sec=max(0.0, pause_until - time.monotonic()))
+
     round_trips, inference, failed = [], [], 0
     for index in range(calls):
+        pause()
         elapsed_ms, answer = call()
         if answer is None or not answer.success:
             failed += 1
@@ -124,16 +151,13 @@ def timed_calls(node, client, calls: int, gap_s: float, label: str, progress, be
             inference.append(answer.inference_ms)
         if progress and (index + 1) % 10 == 0:
             print(f"  {label}: {index + 1} / {calls} calls, last {elapsed_ms:.0f} ms", file=progress)
-        pause_until = time.monotonic() + gap_s
-        while time.monotonic() < pause_until:
-            rclpy.spin_once(node, executor=executor, timeout_sec=max(0.0, pause_until - time.monotonic()))
     if not round_trips:
         raise RuntimeError(f"{label}: none of the {calls} select_action calls succeeded")
     return {"failed": failed, "round_trip": summary(round_trips), "server_inference": summary(inference)}
 
 
 def run(calls: int, gap_s: float, overrides: list[str], moving: bool, startup_s: float, baseline: bool,
-        progress) -> dict:
+        progress, arrivals: str = "lockstep") -> dict:
     from vpg_bringup.graph.process import launched_graph
 
     domain = 150 + os.getpid() % 60
@@ -151,7 +175,7 @@ def run(calls: int, gap_s: float, overrides: list[str], moving: bool, startup_s:
 
     node.create_subscription(Heightmap, "/vpg/heightmap", on_heightmap, 2)
     client = node.create_client(SelectAction, "/vpg/select_action")
-    result: dict = {"calls": calls, "gap_s": gap_s, "moving": moving, "overrides": overrides}
+    result: dict = {"calls": calls, "gap_s": gap_s, "arrivals": arrivals, "moving": moving, "overrides": overrides}
     params = overrides + (["executor_node:autonomous=true"] if moving else [])
     with launched_graph("sim", params=params, domain_id=domain) as launcher:
         deadline = time.monotonic() + startup_s
@@ -162,7 +186,8 @@ def run(calls: int, gap_s: float, overrides: list[str], moving: bool, startup_s:
             rclpy.spin_once(node, timeout_sec=0.1)
         count_before, started = latest["count"], time.monotonic()
         timed = {}
-        cpu = graph_cpu(launcher.pid, lambda: timed.update(timed_calls(node, client, calls, gap_s, "graph", progress)))
+        pauses = make_pauses(arrivals, gap_s, 0)
+        cpu = graph_cpu(launcher.pid, lambda: timed.update(timed_calls(node, client, calls, pauses, "graph", progress)))
         window_s = time.monotonic() - started
         result["graph"] = timed
         result["graph"]["heightmaps_per_s"] = round((latest["count"] - count_before) / window_s, 2)
@@ -180,8 +205,8 @@ def run(calls: int, gap_s: float, overrides: list[str], moving: bool, startup_s:
                 if time.monotonic() > deadline or alone.poll() is not None:
                     raise RuntimeError("policy_node alone did not serve /vpg/select_action")
                 rclpy.spin_once(node, timeout_sec=0.1)
-            result["alone"] = timed_calls(node, client, calls, gap_s, "policy_node alone", progress,
-                                          before_call=lambda: publisher.publish(captured))
+            result["alone"] = timed_calls(node, client, calls, make_pauses(arrivals, gap_s, 0), "policy_node alone",
+                                          progress, before_call=lambda: publisher.publish(captured))
         result["ratio_p50"] = round(result["graph"]["round_trip"]["p50_ms"] / result["alone"]["round_trip"]["p50_ms"], 2)
         result["ratio_p95"] = round(result["graph"]["round_trip"]["p95_ms"] / result["alone"]["round_trip"]["p95_ms"], 2)
     node.destroy_node()
@@ -206,11 +231,12 @@ def graph_cpu(launcher_pid: int, window) -> dict:
     return dict(sorted(cpu.items(), key=lambda kv: -kv[1]))
 
 
-def fleet_run(cells: int, calls: int, gap_s: float, overrides: list[str], startup_s: float, progress) -> dict:
+def fleet_run(cells: int, calls: int, gap_s: float, overrides: list[str], startup_s: float, progress,
+              arrivals: str = "lockstep") -> dict:
     """One cell, then ``cells`` cells with a concurrent caller each; per-cell figures and ratios."""
     import threading
 
-    one = run(calls, gap_s, overrides, False, startup_s, False, progress)
+    one = run(calls, gap_s, overrides, False, startup_s, False, progress, arrivals)
     from vpg_bringup.graph.process import launched_graph
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -231,7 +257,7 @@ def fleet_run(cells: int, calls: int, gap_s: float, overrides: list[str], startu
         seen["executor"] = executor
         callers.append((f"cell_{k}", context, node, node.create_client(SelectAction, f"/cell_{k}/vpg/select_action"),
                         seen))
-    result = {"calls": calls, "gap_s": gap_s, "cells": cells, "one_cell": one["graph"], "fleet": {}}
+    result = {"calls": calls, "gap_s": gap_s, "arrivals": arrivals, "cells": cells, "one_cell": one["graph"], "fleet": {}}
     with launched_graph("sim", params=overrides, domain_id=domain, cells=cells) as launcher:
         deadline = time.monotonic() + startup_s
         for name, _context, node, client, seen in callers:
@@ -244,15 +270,16 @@ def fleet_run(cells: int, calls: int, gap_s: float, overrides: list[str], startu
         def all_cells() -> None:
             errors = []
 
-            def one_caller(name, node, client, executor):
+            def one_caller(name, node, client, executor, seed):
                 try:
-                    result["fleet"][name] = timed_calls(node, client, calls, gap_s, name, progress,
-                                                        executor=executor)
+                    result["fleet"][name] = timed_calls(node, client, calls, make_pauses(arrivals, gap_s, seed), name,
+                                                        progress, executor=executor)
                 except Exception as error:  # reported below, after the other callers finish
                     errors.append(f"{name}: {error}")
 
-            threads = [threading.Thread(target=one_caller, args=(name, node, client, seen["executor"]))
-                       for name, _c, node, client, seen in callers]
+            # cell_k's pauses come from seed k - 1: the one-cell phase drew cell_1's.
+            threads = [threading.Thread(target=one_caller, args=(name, node, client, seen["executor"], k))
+                       for k, (name, _c, node, client, seen) in enumerate(callers)]
             for thread in threads:
                 thread.start()
             for thread in threads:
@@ -276,8 +303,8 @@ def fleet_run(cells: int, calls: int, gap_s: float, overrides: list[str], startu
 
 def print_fleet(result: dict) -> None:
     one = result["one_cell"]["round_trip"]
-    print(f"select_action from another process, {result['calls']} calls per cell, arm at home, "
-          f"load avg {result['load_avg_1min']:.1f}")
+    print(f"select_action from another process, {result['calls']} calls per cell, {result['arrivals']} arrivals "
+          f"(gap {result['gap_s']:g} s), arm at home, load avg {result['load_avg_1min']:.1f}")
     print(f"  one cell            p50 {one['p50_ms']:6.1f} ms  p95 {one['p95_ms']:6.1f} ms")
     for name, phase in result["fleet"].items():
         rt, ratio = phase["round_trip"], result["ratios"][name]
@@ -294,7 +321,11 @@ def main(argv=None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
                                      epilog="example: vpg bench decision --calls 60 -p sim_node:camera_rate_hz=2")
     parser.add_argument("--calls", type=int, default=60, help="timed select_action calls per phase (default 60)")
-    parser.add_argument("--gap-s", type=float, default=0.5, help="pause between calls, s (default 0.5)")
+    parser.add_argument("--gap-s", type=float, default=0.5,
+                        help="pause between calls, s (default 0.5); with --arrivals independent, the mean pause")
+    parser.add_argument("--arrivals", choices=ARRIVALS, default="lockstep",
+                        help="lockstep (default): every caller pauses --gap-s after each answer, so with --cells "
+                             "the calls collide (the worst case); independent: seeded exponential pauses per caller")
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NODE:NAME=VALUE",
                         help="a node parameter for `vpg launch sim` (repeatable)")
     parser.add_argument("--moving", action="store_true", help="run the executor's autonomous loop meanwhile")
@@ -307,13 +338,16 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.calls < 1 or args.gap_s < 0:
         parser.error("--calls must be >= 1 and --gap-s >= 0")
+    if args.arrivals == "independent" and not args.gap_s > 0:
+        parser.error("--arrivals independent needs a mean --gap-s > 0")
     if args.cells == 1 or args.cells < 0:
         parser.error("--cells compares N >= 2 cells with one")
     if args.cells:
         if args.moving:
             parser.error("--moving applies to the one-cell measurement only")
         try:
-            result = fleet_run(args.cells, args.calls, args.gap_s, args.param, args.startup_s, sys.stderr)
+            result = fleet_run(args.cells, args.calls, args.gap_s, args.param, args.startup_s, sys.stderr,
+                               args.arrivals)
         except RuntimeError as error:
             print(f"vpg bench decision: {error}", file=sys.stderr)
             return 1
@@ -324,7 +358,7 @@ def main(argv=None) -> int:
         return 0
     try:
         result = run(args.calls, args.gap_s, args.param, args.moving, args.startup_s, not args.no_baseline,
-                     sys.stderr)
+                     sys.stderr, args.arrivals)
     except RuntimeError as error:
         print(f"vpg bench decision: {error}", file=sys.stderr)
         return 1

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import pathlib
 import sys
 import threading
@@ -105,14 +104,8 @@ def train_fleet(cells: list[FleetCell], run: TrainingRun, log_path: pathlib.Path
                     fc.actions += 1
                     # The learner's figures where it runs in this process (NaN through the graph).
                     result = getattr(fc.agent, "last_train", None)
-                    row = TrainLogRow(run.iteration, fc.episode, int(step.primitive), bool(step.grasp_success),
-                                      bool(step.change_detected), float(step.reward), bool(decision.explored),
-                                      float(decision.q_value), bool(step.ok),
-                                      round(run.wall_offset_s + time.monotonic() - started, 2), int(decision.row),
-                                      int(decision.col), int(decision.rotation), int(step.objects_left or 0),
-                                      result.loss if result is not None else math.nan,
-                                      result.label if result is not None else math.nan, scene.kind,
-                                      scene.test_case, fc.name)
+                    row = TrainLogRow.of(run.iteration, fc.episode, step, decision,
+                                         run.wall_offset_s + time.monotonic() - started, result, scene, fc.name)
                     log_file.write(json.dumps(dataclasses.asdict(row)) + "\n")
                     log_file.flush()
                     progress.update(run.iteration, cells)

@@ -54,6 +54,17 @@ class TrainLogRow:
     scene: str = ""  # a packed episode's request ("packed", "packed:<family>"); "" for a random drop
     cell: str = ""  # the fleet cell that acted (``vpg train --cells N``); "" for a run of one cell
 
+    @classmethod
+    def of(cls, iteration: int, episode: int, step, decision, wall_s: float, result, scene,
+           cell: str = "") -> "TrainLogRow":
+        """The row of one executed ``step`` chosen by ``decision``; ``result`` is the learner's
+        training step on it (None where the learner runs elsewhere: NaN loss and label)."""
+        return cls(iteration, episode, int(step.primitive), bool(step.grasp_success), bool(step.change_detected),
+                   float(step.reward), bool(decision.explored), float(decision.q_value), bool(step.ok),
+                   round(wall_s, 2), int(decision.row), int(decision.col), int(decision.rotation),
+                   int(step.objects_left or 0), result.loss if result is not None else math.nan,
+                   result.label if result is not None else math.nan, scene.kind, scene.test_case, cell)
+
 
 def read_log(path: pathlib.Path) -> list[dict]:
     if not path.exists():
@@ -221,13 +232,8 @@ def train(cell: Cell, agent: Agent, run: TrainingRun, log_path: pathlib.Path, re
             if recorder is not None:
                 recorder.write_step(step, decision)
             result = getattr(agent, "last_train", None)
-            row = TrainLogRow(run.iteration, run.episode, int(step.primitive), bool(step.grasp_success),
-                              bool(step.change_detected), float(step.reward), bool(decision.explored),
-                              float(decision.q_value), bool(step.ok),
-                              round(run.wall_offset_s + time.monotonic() - started, 2), int(decision.row),
-                              int(decision.col), int(decision.rotation), int(step.objects_left or 0),
-                              result.loss if result is not None else math.nan,
-                              result.label if result is not None else math.nan, scene.kind, scene.test_case)
+            row = TrainLogRow.of(run.iteration, run.episode, step, decision,
+                                 run.wall_offset_s + time.monotonic() - started, result, scene)
             log_file.write(json.dumps(dataclasses.asdict(row)) + "\n")
             log_file.flush()
             progress.update(run.iteration)
