@@ -90,3 +90,14 @@ def test_transitions_rebuilt_from_another_learner_say_their_version_is_unknown()
     core.add_heightmap(2, color, height, WORKSPACE, 0.007, cell="cell_1")
     sample = core.transition_from_stamps(1, 2, 1, 3, 3, 0, 0.0, False, False, cell="cell_1")
     assert sample.weights_version == -1  # no decision of this learner was made on stamp 1
+
+
+def test_a_reset_from_one_cell_is_refused_while_the_learner_trains_for_several():
+    from vpg_policy.policy_core import reset_refusal
+
+    why = reset_refusal(["cell_1", "cell_2"], training=True)
+    assert why is not None and "2 cells (cell_1, cell_2)" in why
+    # Nothing is learnt in evaluation, and one cell's learner has no one else to lose.
+    assert reset_refusal(["cell_1", "cell_2"], training=False) is None
+    assert reset_refusal([""], training=True) is None
+    assert reset_refusal(["cell_1"], training=True) is None

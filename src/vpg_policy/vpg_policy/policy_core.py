@@ -16,7 +16,7 @@ import logging
 import pathlib
 import threading
 import time
-from typing import Iterable, Optional
+from typing import Iterable, Optional, Sequence
 
 import numpy as np
 
@@ -127,6 +127,17 @@ class CellHeightmaps:
         return self.decided[int(stamp_ns)][1] if int(stamp_ns) in self.decided else -1
 
 
+
+
+def reset_refusal(cells: Sequence[str], training: bool) -> str | None:
+    """Why a ``/vpg/reset_weights`` call must be refused, or None. A learner that trains for several
+    cells holds all their learning in one network: one cell's reset would throw away every cell's."""
+    served = [c for c in cells if c]
+    if training and len(served) > 1:
+        return (f"refused: this learner trains one network for {len(served)} cells ({', '.join(served)}); a reset from "
+                "one cell would discard what every cell has taught it. Reset weights only on a learner that is not "
+                "training (training: false), or restart it without resume")
+    return None
 
 
 class PolicyCore:

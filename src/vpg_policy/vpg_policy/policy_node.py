@@ -34,7 +34,7 @@ from vpg_perception.task import Primitive
 from .action_selection import q_map_heat_image
 from .checkpoint import CheckpointError
 from .config import CELL_PARAMETERS, PolicyConfig, field_defaults, heightmap_size_px
-from .policy_core import LATEST_CHECKPOINT, PolicyCore, PolicyUnavailable
+from .policy_core import LATEST_CHECKPOINT, PolicyCore, PolicyUnavailable, reset_refusal
 from .weights_parameter import check_weights, command_line_weights
 
 NODE_PARAMETERS = {"weights": "weights/vpg_default.pt", "checkpoint_dir": "", "resume": False, "training": False,
@@ -224,6 +224,11 @@ class PolicyNode(Node):
                 self.get_logger().error(f"training step failed: {error!r}")
 
     def reset_callback(self, request, response):
+        refusal = reset_refusal(self.cells, self.params["training"])
+        if refusal is not None:
+            response.success, response.message = False, refusal
+            self.get_logger().warning(f"/vpg/reset_weights {refusal}")
+            return response
         try:
             response.message = self.core.reset_weights()
             response.success = True
