@@ -19,10 +19,11 @@ falls up to its queue's depth behind, and a guard that reads old samples stops l
 from __future__ import annotations
 
 import collections
+import contextlib
 import dataclasses
 import threading
 import time
-from typing import Callable
+from typing import Callable, Iterator
 
 import numpy as np
 from builtin_interfaces.msg import Duration
@@ -250,11 +251,18 @@ class RosTopicBackend:
     def _scaling(self) -> float | None:
         return None if self.robot is None else self.robot.scaling()
 
-    def _arm_tool_contact(self, label: str, guard: ForceGuard | None) -> ArmedToolContact | None:
-        """The controller's contact stop for a motion that may touch nothing (``tool_contact``)."""
+    @contextlib.contextmanager
+    def _tool_contact_armed(self, label: str, guard: ForceGuard | None) -> Iterator[ArmedToolContact | None]:
+        """The controller's contact stop for a motion that may touch nothing (``tool_contact``),
+        disarmed when the motion ends; None where none is wanted."""
         if self._tool_contact is None or guard is None or not guard.tool_contact:
-            return None
-        return self._tool_contact.arm(label)
+            yield None
+            return
+        armed = self._tool_contact.arm(label)
+        try:
+            yield armed
+        finally:
+            armed.disarm()
 
     def _watch_motion(self, trajectory: PlannedTrajectory, should_stop: Callable[[], bool],
                       guard: ForceGuard | None, start_s: float, cursor: int,
@@ -383,12 +391,8 @@ class RosTopicBackend:
                 guard: ForceGuard | None = None) -> None:
         self.check_ready(trajectory.label)
         self._check_wrench(trajectory, guard)
-        armed = self._arm_tool_contact(trajectory.label, guard)
-        try:
+        with self._tool_contact_armed(trajectory.label, guard) as armed:
             self._follow_topic(trajectory, should_stop, guard, armed)
-        finally:
-            if armed is not None:
-                armed.disarm()
 
     def _follow_topic(self, trajectory: PlannedTrajectory, should_stop: Callable[[], bool],
                       guard: ForceGuard | None, armed: ArmedToolContact | None) -> None:
@@ -598,12 +602,8 @@ class ControlMsgsBackend(RosTopicBackend):
         if not self._follow.server_is_ready():
             raise MotionError(f"{trajectory.label}: {self._trajectory_action} is not offered (did the UR driver stop, "
                               "or is its scaled_joint_trajectory_controller unloaded?); nothing was sent")
-        armed = self._arm_tool_contact(trajectory.label, guard)
-        try:
+        with self._tool_contact_armed(trajectory.label, guard) as armed:
             self._follow_goal(trajectory, should_stop, guard, armed)
-        finally:
-            if armed is not None:
-                armed.disarm()
 
     def _follow_goal(self, trajectory: PlannedTrajectory, should_stop: Callable[[], bool],
                      guard: ForceGuard | None, armed: ArmedToolContact | None) -> None:
