@@ -57,7 +57,12 @@ class PhysicsSettings:
     scene_solver_iterations: int = 20
     object_friction: float = 1.0
     table_friction: float = 0.5
-    pad_friction: float = 1.5
+    # Pad-on-block friction (Bullet multiplies it by object_friction). Below 1 on purpose: metal or
+    # hard-rubber fingertips on wood or plastic blocks reach about 0.5-0.9, and a pinch whose pads
+    # press two faces at 45 degrees (across a corner of a block in a pack) holds only with
+    # friction of at least tan 45 = 1. At 1.5 such wedge pinches held, and packs never needed a push
+    # (docs/packed_scenes.md).
+    pad_friction: float = 0.8
     # Without rolling resistance cylinders and half-cylinders rock and roll for seconds.
     rolling_friction: float = 0.002
     joint_position_gain: float = 0.3

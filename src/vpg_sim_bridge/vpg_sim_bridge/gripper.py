@@ -17,7 +17,7 @@ class Gripper:
     """Width commands and readings for the fingers of ``body`` in client ``bullet``."""
 
     def __init__(self, bullet, body: int, left_joint: int, right_joint: int,
-                 geometry: GripperGeometry = GripperGeometry(), pad_friction: float = 1.5):
+                 geometry: GripperGeometry, pad_friction: float):
         self._p = bullet
         self._body = body
         self._joints = (left_joint, right_joint)
