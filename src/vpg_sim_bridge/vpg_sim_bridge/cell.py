@@ -33,7 +33,7 @@ from vpg_sim_bridge.trajectory_follower import (FollowedTrajectory, JointLimits,
                                                 make_trajectory)
 
 LOG = logging.getLogger(__name__)
-__all__ = ["SimCell", "ObjectPose", "TrajectoryRejected", "joint_limits_from_config"]
+__all__ = ["SimCell", "ObjectPose", "PhysicsSettings", "TrajectoryRejected", "joint_limits_from_config"]
 
 
 @dataclasses.dataclass(frozen=True)

@@ -31,11 +31,14 @@ def executor_config():
 
 
 def request_of(decision: Decision):
-    """The executor's request for an agent's decision (the cell centre: no pose in-process)."""
+    """The executor's request for an agent's decision: the cell centre, unless the decision carries
+    ``xy_m`` (a tool target in base_link, as a caller's pose gives one; forced primitives use it)."""
     from vpg_executor.step import PrimitiveRequest
+    xy_m = getattr(decision, "xy_m", None)
     return PrimitiveRequest(Primitive.parse(decision.primitive), int(decision.row), int(decision.col),
                             int(decision.rotation), float(decision.angle_rad),
-                            float(getattr(decision, "grasp_depth_m", 0.0)))
+                            float(getattr(decision, "grasp_depth_m", 0.0)),
+                            xy_m=None if xy_m is None else (float(xy_m[0]), float(xy_m[1])))
 
 
 class InProcessCell:
@@ -46,12 +49,14 @@ class InProcessCell:
     seed, not on the runs before it in this process (testing); training keeps one clock.
     ``record_trace``: each step carries its trace (``EpisodeStep.trace``: wrench, ground-truth
     contacts and phase per control period) for recordings; off by default, it costs time.
+    ``physics``: the simulator's ``PhysicsSettings`` (default: sim_node's), for experiments on the
+    cell itself (scripts/corner_pinch_window.py).
     """
 
     def __init__(self, config: CellConfig | None = None, time_step_s: float | None = None,
-                 restart_clock: bool = False, record_trace: bool = False):
+                 restart_clock: bool = False, record_trace: bool = False, physics=None):
         from vpg_executor.sim_motion import SimCellBackend
-        from vpg_sim_bridge.cell import SimCell
+        from vpg_sim_bridge.cell import PhysicsSettings, SimCell
 
         path = find_config_dir() / "sim_cell.yaml"
         self.config = config or load_cell_config(path)
@@ -59,7 +64,8 @@ class InProcessCell:
         if time_step_s is None:
             time_step_s = float(sim_params.get("time_step_s", 1.0 / 240.0))
         self.executor = executor_config()
-        self.sim = SimCell(self.config, time_step_s=time_step_s, shared_params=read_node_parameters(path))
+        self.sim = SimCell(self.config, time_step_s=time_step_s, physics=physics or PhysicsSettings(),
+                           shared_params=read_node_parameters(path))
         self.backend = SimCellBackend(self.sim, self.executor, on_sample=self._on_sample)
         self._latest: HeightmapData | None = None
         self.restart_clock = restart_clock
