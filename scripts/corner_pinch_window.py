@@ -53,7 +53,7 @@ def main() -> None:
     outward = np.array([-1.0, -1.0]) / math.sqrt(2)
     sideways = np.array([1.0, -1.0]) / math.sqrt(2)
     along, across = mm_range(args.along), [float(v) for v in args.across.split(",")]
-    print(f"| pad friction | s mm | " + " | ".join(f"t {t:+.0f}" for t in across) + " |")
+    print("| pad friction | s mm | " + " | ".join(f"t {t:+.0f}" for t in across) + " |")
     print("|---:|---:|" + "---|" * len(across))
     for friction in (float(v) for v in args.frictions.split(",")):
         with InProcessCell(restart_clock=True, physics=PhysicsSettings(pad_friction=friction)) as cell:
