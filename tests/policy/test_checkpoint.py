@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from vpg_policy.synthetic import block_scene, empty_scene
-from vpg_policy.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from vpg_policy.checkpoint import CheckpointError, load_checkpoint, read_checkpoint, save_checkpoint, without_replay
 from vpg_policy.config import PolicyConfig
 from vpg_perception.task import Primitive
 from vpg_policy.records import Transition
@@ -113,3 +113,16 @@ def test_refusals_are_one_line_and_never_advise_loading_unsafely(saved, tmp_path
         assert text in message and str(tmp_path / name) in message, message
         assert "\n" not in message and "weights_only" not in message, message
     assert not marker.exists(), "the poisoned file's code ran"
+
+
+def test_a_copy_without_replay_keeps_the_weights_and_verifies(saved, tmp_path):
+    trainer, path = saved
+    copy = without_replay(path, tmp_path / "weights" / "shipped.pt")
+    payload = read_checkpoint(copy)  # its own digest checks out
+    assert payload["replay"] is None and read_checkpoint(path)["replay"] is not None
+    assert copy.stat().st_size < path.stat().st_size
+    fresh = Trainer(PolicyConfig())
+    load_checkpoint(fresh, copy)
+    for name, value in trainer.network.state_dict().items():
+        assert torch.equal(fresh.network.state_dict()[name], value)
+    assert len(fresh.replay) == 0

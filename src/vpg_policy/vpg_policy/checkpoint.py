@@ -94,7 +94,6 @@ def _replay_from_tensors(data: dict[str, Any]) -> ReplayBuffer:
 def save_checkpoint(trainer, path: str | os.PathLike, include_replay: bool = True) -> pathlib.Path:
     """Write ``trainer``'s state to ``path`` atomically; returns the path."""
     path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     payload = {
         "format": FORMAT,
         "architecture": trainer.config.architecture(),
@@ -105,6 +104,21 @@ def save_checkpoint(trainer, path: str | os.PathLike, include_replay: bool = Tru
         "rng": trainer.rng.bit_generator.state,
         "replay": _replay_to_tensors(trainer.replay) if include_replay else None,
     }
+    return _write_atomically(payload, path)
+
+
+def without_replay(source: str | os.PathLike, destination: str | os.PathLike) -> pathlib.Path:
+    """Copy checkpoint ``source`` to ``destination`` without its replay buffer: the weights a policy
+    ships with (weights/*.pt, a few hundred KB, where a training checkpoint with a full replay is
+    about 1 GB). The copy keeps the optimiser state and iteration, and gets its own digest."""
+    payload = read_checkpoint(source)
+    payload["replay"] = None
+    return _write_atomically(payload, pathlib.Path(destination))
+
+
+def _write_atomically(payload: dict, path: pathlib.Path) -> pathlib.Path:
+    """Digest ``payload`` and write it to ``path`` through a temporary file and a rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
     payload["sha256"] = payload_digest(payload)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
