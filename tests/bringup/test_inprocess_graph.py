@@ -6,13 +6,17 @@ import pytest
 from vpg_bringup.inprocess.compare import agree, graph_steps, inprocess_steps
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
-WEIGHTS = REPO / "weights" / "vpg_default.pt"
+# A checkpoint whose first choice in this scene is decisive. The two paths' first heightmaps differ
+# in a few cells by sub-millimetre settling, so a policy with two near-equal best actions (the
+# 2026-12-17 shipped weights pick (139, 140) in-process and (68, 163) in the graph, both held)
+# tests its own tie, not the paths.
+WEIGHTS = REPO / "weights" / "vpg_iter100.pt"
 
 
 @pytest.mark.slow
 @pytest.mark.ros
 @pytest.mark.timeout(420)
-@pytest.mark.skipif(not WEIGHTS.is_file(), reason="needs the shipped weights/vpg_default.pt")
+@pytest.mark.skipif(not WEIGHTS.is_file(), reason="needs the shipped weights/vpg_iter100.pt")
 def test_graph_and_inprocess_agree_on_a_seeded_scene():
     """The first transition of a seeded scene agrees (action and outcome). Later ones may not: the
     graph's arm starts each trajectory when the message arrives, a few simulated milliseconds off
