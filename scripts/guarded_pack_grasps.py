@@ -11,8 +11,8 @@ import numpy as np
 
 from vpg_bringup.inprocess.cell import InProcessCell
 from vpg_executor.sim_motion import SimCellBackend
+from vpg_sim_bridge.packed_scenes import flush_cube_grid
 from vpg_sim_bridge.scenes import ScenePlan
-from vpg_sim_bridge.test_cases import PlacedObject
 
 CUBE_M, GAP_M, CENTRE = 0.0501, 0.001, (-0.5, 0.0)
 # (what, tool x/y in base_link, rotation index of 16, primitive: 0 push, 1 grasp)
@@ -23,11 +23,7 @@ CASES = [("grasp centre cube, 45 deg", (-0.5, 0.0), 2, 1),
 
 
 def grid_plan() -> ScenePlan:
-    step = CUBE_M + GAP_M
-    objects = [PlacedObject(f"object_{3 * i + j}", "4.obj", (0.1 * i, 0.3 + 0.2 * j, 0.5),
-                            (CENTRE[0] + (i - 1) * step, CENTRE[1] + (j - 1) * step, CUBE_M / 2), np.eye(3))
-               for i in range(3) for j in range(3)]
-    return ScenePlan(tuple(objects), False, "flush 3 x 3 cube grid")
+    return ScenePlan(tuple(flush_cube_grid(CENTRE, CUBE_M, GAP_M)), False, "flush 3 x 3 cube grid")
 
 
 @dataclasses.dataclass

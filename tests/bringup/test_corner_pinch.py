@@ -10,19 +10,15 @@ from vpg_bringup.inprocess.cell import InProcessCell
 from vpg_executor.step import PrimitiveRequest
 from vpg_perception.task import Primitive
 from vpg_sim_bridge.cell import PhysicsSettings
+from vpg_sim_bridge.packed_scenes import flush_cube_grid
 from vpg_sim_bridge.scenes import ScenePlan
-from vpg_sim_bridge.test_cases import PlacedObject
 
 CUBE_M, GAP_M, CENTRE = 0.0501, 0.001, (-0.5, 0.0)
 ROTATION = 6  # jaws close along (1, -1): across the outward diagonal of the grid's (-x, -y) corner cube
 
 
 def flush_grid() -> ScenePlan:
-    step = CUBE_M + GAP_M
-    objects = [PlacedObject(f"object_{3 * i + j}", "4.obj", (0.1 * i, 0.3 + 0.2 * j, 0.5),
-                            (CENTRE[0] + (i - 1) * step, CENTRE[1] + (j - 1) * step, CUBE_M / 2), np.eye(3))
-               for i in range(3) for j in range(3)]
-    return ScenePlan(tuple(objects), False, "flush 3 x 3 cube grid")
+    return ScenePlan(tuple(flush_cube_grid(CENTRE, CUBE_M, GAP_M)), False, "flush 3 x 3 cube grid")
 
 
 def wedge_grasp(cell: InProcessCell, out_mm: float = 26.0) -> tuple[bool, bool]:

@@ -291,3 +291,15 @@ def packed_scene(workspace: Workspace, seed: int, family: str | None = None, tab
                                     (x, y, table_height_m + height / 2.0), rot_z(yaw) @ block.rotation))
     return objects
 
+
+
+def flush_cube_grid(centre_xy: tuple[float, float] = (-0.5, 0.0), cube_m: float = 0.0501,
+                    gap_m: float = 0.001) -> list[PlacedObject]:
+    """A fixed 3 x 3 grid of 5 cm cubes (4.obj) ``gap_m`` apart around ``centre_xy``, on the table at
+    z = 0, unrotated: the one pack forced-primitive experiments and tests use
+    (scripts/guarded_pack_grasps.py, scripts/corner_pinch_window.py). ``object_{3 i + j}`` is the
+    cube in column i (along x) and row j (along y), so ``object_0`` is the (-x, -y) corner."""
+    step = cube_m + gap_m
+    return [PlacedObject(f"object_{3 * i + j}", "4.obj", (0.1 * i, 0.3 + 0.2 * j, 0.5),
+                         (centre_xy[0] + (i - 1) * step, centre_xy[1] + (j - 1) * step, cube_m / 2), np.eye(3))
+            for i in range(3) for j in range(3)]
