@@ -16,8 +16,9 @@ import pathlib
 from typing import Iterable, Sequence
 
 from vpg_bringup.training import read_log
+from vpg_perception.task import Primitive
 
-PUSH, GRASP = 0, 1
+PUSH, GRASP = Primitive.PUSH, Primitive.GRASP
 
 
 @dataclasses.dataclass
