@@ -43,6 +43,11 @@ policy_node:
     # Raised cells of two colours between the jaws are two objects (0 = heights only, the default:
     # real objects are not flat-coloured blocks; 0.03 is the rule tuned on the sim's blocks).
     jaw_colour_tolerance: 0.0
+    # Which pushes earn 0.5: changed (the paper's: any push that changes the scene) or in_view
+    # (only one that keeps its objects in the workspace: the occupied top view may shrink by at most
+    # push_loss_tolerance; an empty workspace then has no future value). vpg only.
+    push_reward: changed
+    push_loss_tolerance: 0.05
     # Prioritised replay: transitions kept (about 250 KB each) and the power-law exponent.
     replay_capacity: 4000
     replay_power: 2.0

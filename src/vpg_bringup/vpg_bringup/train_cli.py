@@ -68,6 +68,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--learning-rate", type=positive_float, help="--inprocess/--bags: override config/policy.yaml")
     parser.add_argument("--object-mask", action=argparse.BooleanOptionalAction, default=None,
                         help="--inprocess/--bags: act only at or near objects (default: config/policy.yaml)")
+    parser.add_argument("--push-reward", choices=("changed", "in_view"),
+                        help="--inprocess/--bags: changed (the paper's 0.5 for any push that changes the scene) "
+                             "or in_view (nothing for a push that shoves objects out of the workspace); "
+                             "default: config/policy.yaml")
     parser.add_argument("--bags", type=pathlib.Path, nargs="+", metavar="BAG",
                         help="train offline on the transitions recorded in these MCAP bags")
     parser.add_argument("--weights", type=pathlib.Path, help="--bags: start from this checkpoint")
@@ -91,6 +95,8 @@ def inprocess_learner(args, run: training.TrainingRun, log_path: pathlib.Path):
         overrides["learning_rate"] = args.learning_rate
     if args.object_mask is not None:
         overrides["use_object_mask"] = args.object_mask
+    if args.push_reward is not None:
+        overrides["push_reward"] = args.push_reward
     config = make_policy_config(args.method, args.seed, overrides)
     resume = latest.is_file()
     agent = InProcessPolicy(config, checkpoint_dir=latest.parent, resume=resume)

@@ -15,6 +15,8 @@ from typing import Any, Mapping
 from vpg_perception.cell_config import BUILTIN_SIM_CELL, Workspace, read_node_parameters
 from vpg_perception.task import Primitive
 
+from .push_reward import PUSH_REWARDS
+
 NETWORKS = ("fast", "densenet")
 METHODS = ("vpg", "reactive", "grasping_only")
 # PolicyConfig jaw field -> the shared cell parameter ("/**") it defaults to: the executor's own
@@ -77,6 +79,14 @@ class PolicyConfig:
     are two objects, even where touching or stacked blocks show no gap in height (0 = heights only,
     the default: the colour rule relies on flat-coloured blocks, which real objects are not; with
     guarded descents a finger landing on a neighbour is a failed grasp the network learns from)."""
+    push_reward: str = "changed"
+    """``changed``: the paper's 0.5 for a push that changed the scene; ``in_view``: 0.5 only when the
+    occupied top view (cells above ``mask_height_m``) shrank by at most ``push_loss_tolerance``, so a
+    push that shoves objects out of the workspace earns nothing, and a next state with nothing in
+    view bootstraps no future value (vpg method only; push_reward.py)."""
+    push_loss_tolerance: float = 0.05
+    """``in_view``: fraction of the occupied top view a push may lose and still be paid (one 5 cm cube
+    of a 3 x 3 grid is 11 %)."""
     replay_capacity: int = 4000
     """Transitions kept for prioritised replay (oldest dropped first)."""
     replay_power: float = 2.0
@@ -106,6 +116,10 @@ class PolicyConfig:
             raise ValueError("exploration needs 0 <= explore_end <= explore_start <= 1")
         if self.learning_rate <= 0:
             raise ValueError(f"learning_rate must be positive, got {self.learning_rate}")
+        if self.push_reward not in PUSH_REWARDS:
+            raise ValueError(f"push_reward must be one of {PUSH_REWARDS}, got {self.push_reward!r}")
+        if not 0.0 <= self.push_loss_tolerance < 1.0:
+            raise ValueError(f"push_loss_tolerance must be in [0, 1), got {self.push_loss_tolerance}")
         if self.replay_capacity < 1:
             raise ValueError(f"replay_capacity must be >= 1, got {self.replay_capacity}")
 

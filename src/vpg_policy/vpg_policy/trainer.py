@@ -3,6 +3,8 @@
 - ``vpg``: target ``r + discount * max_{p, r', cell} Q(s')`` with r = 1 for a successful grasp,
   0.5 for a push that changed the scene, else 0; the future term is 0 when nothing changed and
   nothing was grasped (the scene is the same, so its value would only echo the network).
+  With ``push_reward: in_view`` a push that shoves objects out of view earns 0, and an empty
+  workspace has no future (push_reward.py).
 - ``reactive``: push target = change detected, grasp target = grasp success (0/1), no future.
 - ``grasping_only``: one grasp FCN, target = grasp success.
 The loss is the Huber loss at the executed cell of the executed rotation only (a grasp also at
@@ -23,6 +25,7 @@ from vpg_perception import task
 from vpg_perception.task import Primitive
 
 from .config import PolicyConfig
+from .push_reward import lost_from_view, workspace_empty
 from .networks import QNetwork, build_network, heightmap_tensor
 from .records import Transition, TrainStepResult
 from .replay import ReplayBuffer
@@ -90,6 +93,13 @@ class Trainer:
         reward = immediate_reward(transition)
         if not (transition.change_detected or transition.grasp_success):
             return reward
+        if self.config.push_reward == "in_view":
+            cfg = self.config
+            if transition.primitive == Primitive.PUSH and lost_from_view(
+                    transition.height_hm, transition.next_height_hm, cfg.mask_height_m, cfg.push_loss_tolerance):
+                reward = 0.0
+            if workspace_empty(transition.next_height_hm, cfg.mask_height_m):
+                return reward
         future = max(float(q.max()) for q in self.predict(transition.next_color_hm, transition.next_height_hm).values())
         return reward + self.config.discount * future
 

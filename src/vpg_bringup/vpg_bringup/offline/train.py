@@ -14,7 +14,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-import pathlib
 import sys
 import time
 
@@ -82,6 +81,8 @@ def make_trainer(args):
     overrides = {"device": "cpu", "num_threads": args.threads}
     if args.learning_rate is not None:
         overrides["learning_rate"] = args.learning_rate
+    if getattr(args, "push_reward", None) is not None:
+        overrides["push_reward"] = args.push_reward
     if args.weights:
         stored = read_checkpoint(args.weights)["config"]
         config = PolicyConfig.from_mapping({**stored, **overrides})
