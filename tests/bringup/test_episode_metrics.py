@@ -53,6 +53,8 @@ def test_metrics_follow_the_original_evaluate_py():
 def test_no_complete_runs_give_zero_rates_not_errors():
     m = scenario_metrics("s", [RunRecord("s", 0, 3, actions=11, grasp_attempts=2)])
     assert (m.completion, m.grasp_success, m.action_efficiency) == (0.0, 0.0, 0.0)
+    # The table shows no figure rather than a 0 that reads as every grasp failed.
+    assert "| vpg | s | 1 | 0.0 | - | - | 0.0 | - |" in markdown_table([("vpg", m)])
 
 
 def test_action_cap_ends_a_run_that_keeps_changing_things():

@@ -243,8 +243,12 @@ def markdown_table(rows: Iterable[tuple[str, ScenarioMetrics]]) -> str:
              "|---|---|---:|---:|---:|---:|---:|---:|"]
     for method, m in rows:
         after_push = "-" if m.grasps_after_push == 0 else f"{m.push_then_grasp_success:.1f}"
-        lines.append(f"| {method} | {m.scenario} | {m.runs} | {m.completion:.1f} | {m.grasp_success:.1f} | "
-                     f"{m.action_efficiency:.1f} | {m.pushes_per_run:.1f} | {after_push} |")
+        # Grasp success and efficiency are the paper's, over complete runs only: with none there is
+        # no figure, and 0.0 would read as every grasp failed.
+        grasp, efficiency = (("-", "-") if m.complete_runs == 0
+                             else (f"{m.grasp_success:.1f}", f"{m.action_efficiency:.1f}"))
+        lines.append(f"| {method} | {m.scenario} | {m.runs} | {m.completion:.1f} | {grasp} | "
+                     f"{efficiency} | {m.pushes_per_run:.1f} | {after_push} |")
     return "\n".join(lines)
 
 
