@@ -83,6 +83,14 @@ def test_train_writes_log_curve_checkpoint_and_resumes(tmp_path):
 
 
 @pytest.mark.slow
+def test_train_push_reward_reaches_the_trainer_and_the_checkpoint(tmp_path):
+    assert _train(tmp_path, 1, "--push-reward", "in_view") == 0
+    assert json.loads((tmp_path / "train_config.json").read_text())["policy"]["push_reward"] == "in_view"
+    from vpg_policy.checkpoint import read_checkpoint
+    assert read_checkpoint(tmp_path / "checkpoints" / "latest.pt")["config"]["push_reward"] == "in_view"
+
+
+@pytest.mark.slow
 def test_evaluate_inprocess_reports_the_paper_metrics(tmp_path, capsys):
     from vpg_bringup.evaluate_cli import main
     from vpg_bringup.inprocess.policy import export_weights
