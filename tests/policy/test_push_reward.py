@@ -31,7 +31,7 @@ def test_a_block_pushed_out_of_view_is_lost_and_one_moved_inside_is_not():
     assert occupied_cells(before, 0.01) == 3 * 36
     moved_inside = scene((2, 2), (2, 20), (24, 10))
     pushed_out = scene((2, 2), (2, 20))
-    half_out = scene((2, 2), (2, 20), (20, 2))[:, :]
+    half_out = scene((2, 2), (2, 20), (20, 2))
     half_out[20:26, 2:5] = 0.0
     assert not lost_from_view(before, moved_inside, 0.01, 0.05)
     assert lost_from_view(before, pushed_out, 0.01, 0.05)

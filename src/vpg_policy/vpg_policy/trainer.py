@@ -25,8 +25,8 @@ from vpg_perception import task
 from vpg_perception.task import Primitive
 
 from .config import PolicyConfig
-from .push_reward import lost_from_view, workspace_empty
 from .networks import QNetwork, build_network, heightmap_tensor
+from .push_reward import lost_from_view, workspace_empty
 from .records import Transition, TrainStepResult
 from .replay import ReplayBuffer
 
