@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from .action_selection import object_mask
+
 PUSH_REWARDS = ("changed", "in_view")
 
 
 def occupied_cells(height_hm: np.ndarray, object_height_m: float) -> int:
     """Cells of the heightmap higher than ``object_height_m`` above the table: the objects' top view."""
-    return int(np.count_nonzero(np.asarray(height_hm) > object_height_m))
+    return int(np.count_nonzero(object_mask(height_hm, object_height_m, 0)))
 
 
 def lost_from_view(before_hm: np.ndarray, after_hm: np.ndarray, object_height_m: float,
